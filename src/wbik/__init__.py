@@ -1,0 +1,17 @@
+"""wbik: whole-body inverse kinematics on Pinocchio, solved as a QP each control tick."""
+
+from .configuration import Configuration
+from .constraints import ConfigurationLimit, VelocityLimit
+from .errors import ConfigError, UnknownNameError, WbikError
+from .robot import Robot, load_robot
+from .solvers import WeightedSolver
+from .stack import QP, Stack
+from .tasks import (ComTask, DampingTask, FrameTask, OrientationTask, PositionTask,
+                    PostureTask, Task)
+
+__version__ = "0.1.0"
+
+__all__ = ["Robot", "load_robot", "Configuration", "Stack", "QP", "WeightedSolver", "Task",
+           "FrameTask", "PositionTask", "OrientationTask", "ComTask", "PostureTask",
+           "DampingTask", "ConfigurationLimit", "VelocityLimit", "WbikError",
+           "UnknownNameError", "ConfigError"]

@@ -1,0 +1,87 @@
+"""Configuration: the robot's state at one tick, q plus Pinocchio data, updated once per tick."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import WbikError
+from .robot import Robot
+
+LOCAL = pin.ReferenceFrame.LOCAL
+WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+class Configuration:
+    """q and the kinematics computed from it.
+
+    ``update()`` runs forward kinematics, all joint Jacobians and frame placements once; every
+    accessor then only reads (the CoM and its Jacobian are computed on first request per tick).
+    """
+
+    def __init__(self, robot: Robot, q: np.ndarray | None = None):
+        self.robot = robot
+        self.model = robot.model
+        self.data = robot.model.createData()
+        self._limited = robot.limited_q_index if len(robot.limited_q) else None
+        self.q = robot.q0 if q is None else self._checked(q)
+        self.update()
+
+    def _checked(self, q) -> np.ndarray:
+        q = np.array(q, dtype=float).reshape(-1)
+        if q.shape != (self.model.nq,):
+            raise WbikError(f"q has {q.size} values, robot {self.robot.name!r} has nq = "
+                            f"{self.model.nq}")
+        if not np.all(np.isfinite(q)):
+            raise WbikError("q contains NaN or infinite values")
+        return q
+
+    def update(self, q: np.ndarray | None = None) -> None:
+        """Set q (if given) and recompute the kinematics: the one pass per tick."""
+        if q is not None:
+            self.q = self._checked(q)
+        pin.computeJointJacobians(self.model, self.data, self.q)  # includes forward kinematics
+        pin.updateFramePlacements(self.model, self.data)
+        self._com_ready = False
+
+    def frame_pose(self, frame_id: int) -> pin.SE3:
+        """Placement of the frame in the world, T_world_frame (a reference into data)."""
+        return self.data.oMf[frame_id]
+
+    def frame_jacobian(self, frame_id: int, reference=LOCAL) -> np.ndarray:
+        """6 x nv Jacobian [linear; angular] of the frame, by default in the frame's own axes.
+
+        ``LOCAL_WORLD_ALIGNED`` gives the velocity of the frame origin in world axes.
+        """
+        return pin.getFrameJacobian(self.model, self.data, frame_id, reference)
+
+    def _update_com(self) -> None:
+        pin.jacobianCenterOfMass(self.model, self.data, False)
+        self._com_ready = True
+
+    def com(self) -> np.ndarray:
+        """Centre of mass in the world frame (m)."""
+        if not self._com_ready:
+            self._update_com()
+        return self.data.com[0]
+
+    def com_jacobian(self) -> np.ndarray:
+        """3 x nv Jacobian of the CoM in the world frame."""
+        if not self._com_ready:
+            self._update_com()
+        return self.data.Jcom
+
+    def integrate(self, v: np.ndarray, dt: float = 1.0) -> np.ndarray:
+        """q <- q (+) v dt on the configuration manifold (quaternions stay unit), then update.
+
+        A limited joint never ends further outside its range than it was: this removes the
+        last rounding ulp of a step that stops exactly on a limit.
+        """
+        q_new = pin.integrate(self.model, self.q, v if dt == 1.0 else np.asarray(v) * dt)
+        if self._limited is not None:
+            old, new = self.q[self._limited], q_new[self._limited]
+            new = np.maximum(new, np.minimum(self.robot.lower, old), out=new)
+            q_new[self._limited] = np.minimum(new, np.maximum(self.robot.upper, old), out=new)
+        self.q = q_new
+        self.update()
+        return self.q

@@ -1,0 +1,112 @@
+"""Stack: tasks and constraints laid out as one least-squares problem, built into a QP.
+
+Every tick ``build`` writes each task's residual and Jacobian into preallocated rows, then
+forms the QP over the step dq:
+
+    minimise  1/2 dq^T H dq + g^T dq      subject to  lb <= dq <= ub
+    H = sum_i J_i^T W_i J_i + lambda I,   g = sum_i J_i^T W_i (gain_i e_i)
+
+which is ``1/2 ||A dq + b||^2`` with A = sqrt(W) J, b = sqrt(W) gain e, plus the rows
+sqrt(lambda) I, 0 for the regularisation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .configuration import Configuration
+from .errors import UnknownNameError, WbikError
+from .tasks.base import Task
+
+INF = 1e20  # what both QP back ends read as "no bound"
+
+
+@dataclass
+class QP:
+    """The problem of one tick, inspectable and solvable by any QP solver.
+
+    Arrays are owned by the stack and overwritten at the next ``build``; copy to keep them.
+    ``rows`` maps each task name to its rows of A and b.
+    """
+
+    H: np.ndarray
+    g: np.ndarray
+    lb: np.ndarray
+    ub: np.ndarray
+    A: np.ndarray
+    b: np.ndarray
+    rows: dict[str, slice] = field(default_factory=dict)
+
+
+class Stack:
+    """Tasks (weighted against each other) and the constraints shared by all of them."""
+
+    def __init__(self, nv: int, tasks: list[Task], constraints: list = (),
+                 regularization: float = 1e-9):
+        names = [t.name for t in tasks]
+        if len(set(names)) != len(names):
+            dup = sorted({n for n in names if names.count(n) > 1})
+            raise WbikError(f"task names must be unique; repeated: {', '.join(dup)}")
+        if not regularization >= 0:
+            raise WbikError(f"regularization must be >= 0, got {regularization}")
+        self.nv = nv
+        self.tasks = list(tasks)
+        # Rate limits first: the position box is clipped into them (see constraints.limits).
+        self.constraints = list(constraints)
+        self._rate = [c for c in constraints if c.kind == "rate"]
+        self._position = [c for c in constraints if c.kind != "rate"]
+        self._rate_dt = None
+        self._rate_lb, self._rate_ub = np.zeros(nv), np.zeros(nv)
+        self.regularization = regularization
+        m = sum(t.dim for t in self.tasks)
+        rows, start = {}, 0
+        for t in self.tasks:
+            rows[t.name] = slice(start, start + t.dim)
+            start += t.dim
+        # The regularisation lambda ||dq||^2 rides along as nv constant rows under the tasks,
+        # so forming H = A^T A includes it at no extra cost.
+        A = np.zeros((m + nv, nv))
+        A[m:] = np.sqrt(regularization) * np.eye(nv)
+        b = np.zeros(m + nv)
+        sqrt_w = np.concatenate([np.sqrt(t.weight) for t in self.tasks] + [np.ones(nv)])
+        gain = np.concatenate([np.full(t.dim, t.gain) for t in self.tasks] + [np.ones(nv)])
+        self._m = m
+        self._scale_rows = sqrt_w[:m, None].copy()
+        self._scale_b = (sqrt_w * gain)[:m].copy()
+        self._views = [(t, A[rows[t.name]], b[rows[t.name]]) for t in self.tasks]
+        self.qp = QP(H=np.zeros((nv, nv)), g=np.zeros(nv), lb=np.zeros(nv), ub=np.zeros(nv),
+                     A=A, b=b, rows=rows)
+
+    def task(self, name: str) -> Task:
+        for t in self.tasks:
+            if t.name == name:
+                return t
+        raise UnknownNameError("task", name, [t.name for t in self.tasks])
+
+    def bounds(self, conf: Configuration, dt: float, lb: np.ndarray, ub: np.ndarray) -> None:
+        """lb <= dq <= ub from all constraints: rate boxes (cached per dt), then positions."""
+        if dt != self._rate_dt:
+            self._rate_lb.fill(-INF)
+            self._rate_ub.fill(INF)
+            for c in self._rate:
+                c.bound(conf, dt, self._rate_lb, self._rate_ub)
+            self._rate_dt = dt
+        np.copyto(lb, self._rate_lb)
+        np.copyto(ub, self._rate_ub)
+        for c in self._position:
+            c.bound(conf, dt, lb, ub)
+
+    def build(self, conf: Configuration, dt: float) -> QP:
+        """Evaluate all tasks and constraints at conf (already updated) into the QP."""
+        qp, m = self.qp, self._m
+        for task, J, e in self._views:  # raw residuals and Jacobians, written in place ...
+            task.compute(conf, e, J)
+        A, b = qp.A[:m], qp.b[:m]  # ... then scaled by sqrt(weight) (and the gain for b)
+        np.multiply(A, self._scale_rows, out=A)
+        np.multiply(b, self._scale_b, out=b)
+        np.matmul(qp.A.T, qp.A, out=qp.H)
+        np.matmul(qp.A.T, qp.b, out=qp.g)
+        self.bounds(conf, dt, qp.lb, qp.ub)
+        return qp

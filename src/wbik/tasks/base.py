@@ -1,0 +1,62 @@
+"""Task: a soft objective on the step dq, ``weight * ||J dq + gain * e||^2``.
+
+Each task supplies its residual e(q) (zero when the task is achieved) and its Jacobian
+J = de/dq with respect to the tangent step dq (q (+) dq), both written into arrays the stack
+preallocates. A step that follows the task exactly gives J dq = -gain * e.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..configuration import Configuration
+from ..errors import WbikError
+
+
+def as_weight(value, dim: int, what: str = "weight") -> np.ndarray:
+    """A scalar or per-axis weight as a vector of length dim (precision rho of the seeds)."""
+    w = np.array(value, dtype=float).reshape(-1)
+    if w.size == 1:
+        w = np.full(dim, w[0])
+    if w.size != dim:
+        raise WbikError(f"{what} must be a number or {dim} numbers, got {w.size}")
+    if not np.all(np.isfinite(w)) or np.any(w < 0):
+        raise WbikError(f"{what} must be finite and >= 0, got {w.tolist()}")
+    return w
+
+
+class Task:
+    """Base class. Subclasses set ``dim`` and implement ``compute(conf, e, J)``.
+
+    weight: precision per residual row (the seeds' rho; enters the objective as is, so a
+        Pink cost c corresponds to weight c**2). gain: fraction of the residual removed per
+        tick, in (0, 1]. priority: level in a hierarchy, 0 = highest.
+    """
+
+    dim: int = 0
+
+    def __init__(self, name: str, weight=1.0, gain: float = 1.0, priority: int = 0):
+        self.name = name
+        self.weight = as_weight(weight, self.dim, f"task {name!r} weight")
+        if not 0.0 < float(gain) <= 1.0:
+            raise WbikError(f"task {name!r} gain must be in (0, 1], got {gain}")
+        self.gain = float(gain)
+        self.priority = int(priority)
+
+    def compute(self, conf: Configuration, e: np.ndarray, J: np.ndarray) -> None:
+        """Write the residual e (dim) and its Jacobian J (dim x nv) at conf."""
+        raise NotImplementedError
+
+    def evaluate(self, conf: Configuration) -> tuple[np.ndarray, np.ndarray]:
+        """Residual and Jacobian as new arrays (for tests and scripts, not the hot path)."""
+        e = np.zeros(self.dim)
+        J = np.zeros((self.dim, conf.model.nv))
+        self.compute(conf, e, J)
+        return e, J
+
+    def errors(self, conf: Configuration) -> dict[str, float]:
+        """Norms of the residual in the task's units, for summaries."""
+        return {"error": float(np.linalg.norm(self.evaluate(conf)[0]))}
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.name!r}, dim={self.dim}, priority={self.priority})"

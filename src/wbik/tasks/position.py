@@ -1,0 +1,53 @@
+"""PositionTask: a point attached to a link, in world coordinates."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from ..configuration import WORLD_ALIGNED
+from ..errors import WbikError
+from ..robot import Robot
+from .base import Task
+
+
+def as_vector3(value, what: str) -> np.ndarray:
+    v = np.array(value, dtype=float).reshape(-1)
+    if v.size != 3 or not np.all(np.isfinite(v)):
+        raise WbikError(f"{what} must be 3 finite numbers, got {np.asarray(value).tolist()}")
+    return v
+
+
+class PositionTask(Task):
+    """Drive the point p = T_F v (offset v in frame F's axes) to a world target p*.
+
+    Residual e = p - p* in world axes (m). Jacobian (the seeds' a_k x (p - p_k) columns)
+    J = J_lin - [R v]_x J_ang, from F's Jacobian in world-aligned axes.
+    """
+
+    dim = 3
+
+    def __init__(self, robot: Robot, frame: str, offset=(0.0, 0.0, 0.0), weight=1.0,
+                 gain: float = 1.0, priority: int = 0, name: str | None = None):
+        self.frame = frame
+        self.frame_id = robot.frame_id(frame)
+        self.offset = as_vector3(offset, "offset")
+        super().__init__(name or frame, weight, gain, priority)
+        self.target = np.zeros(3)
+
+    def point(self, conf) -> np.ndarray:
+        pose = conf.frame_pose(self.frame_id)
+        return pose.translation + pose.rotation @ self.offset
+
+    def set_target(self, position) -> None:
+        self.target = as_vector3(position, "target position")
+
+    def set_target_from_configuration(self, conf) -> None:
+        self.target = self.point(conf).copy()
+
+    def compute(self, conf, e, J):
+        pose = conf.frame_pose(self.frame_id)
+        lever = pose.rotation @ self.offset
+        e[:] = pose.translation + lever - self.target
+        Jf = conf.frame_jacobian(self.frame_id, WORLD_ALIGNED)
+        J[:] = Jf[:3] - pin.skew(lever) @ Jf[3:]
