@@ -69,7 +69,7 @@ class PinkTick:
         self.data = self.model.createData()
         self.configuration = Configuration(self.model, self.data, self.q_start)
 
-        self.moving = [(FrameTask(frame, 1.0, 1.0), sign) for frame, sign in sc.moving]
+        self.moving = [(FrameTask(frame, ts.HAND_COST, ts.HAND_COST), sign) for frame, sign in sc.moving]
         self.feet = [FrameTask(frame, ts.FOOT_COST, ts.FOOT_COST) for frame in sc.fixed]
         self.com = [ComTask(ts.COM_COST)] if sc.com else []
         self.posture = PostureTask(ts.POSTURE_COST)
@@ -135,7 +135,8 @@ def main(argv: list[str]) -> None:
     """Print the figures for the scenarios / solvers given (default: all of them)."""
     scenarios = [a for a in argv if a in ts.SCENARIOS] or list(ts.SCENARIOS)
     solvers = [a for a in argv if a in SOLVERS] or list(SOLVERS)
-    print(f"{'scenario':8} {'solver':9} {'median us':>9} {'p99 us':>8} {'err mean mm':>11} {'max mm':>8}")
+    print(f"{'scenario':8} {'solver':9} {'median us':>9} {'p99 us':>8}", end=" ")
+    print(f"{'err mean mm':>11} {'max mm':>8}")
     for name in scenarios:
         for solver in solvers:
             if solver not in qpsolvers.available_solvers:

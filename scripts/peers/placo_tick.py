@@ -3,7 +3,8 @@
 Standalone: PlaCo 0.10.2 needs pin 3.8, so this runs in its own venv and imports neither wbik
 nor pink, only tick_scenarios (numpy + Pinocchio):
 
-    /work/placo-venv/bin/python scripts/peers/placo_tick.py talos [--ticks 2000] [--warmup 50] [--json]
+    /work/placo-venv/bin/python scripts/peers/placo_tick.py talos [--ticks 2000] [--warmup 50]
+        [--json]
 
 One tick: move the targets to t = k DT, solver.solve(True) (builds and solves the QP, integrates
 robot.state.q), robot.update_kinematics(), measure the tracking error.
@@ -45,7 +46,7 @@ from example_robot_data import robots_loader  # noqa: E402
 
 import placo  # noqa: E402
 
-JOINT_TYPES_WITHOUT_NAME = ("universe", "root_joint")
+NOT_JOINTS = ("universe", "root_joint")  # names in model.names that are no URDF joint
 
 
 class PlacoTick:
@@ -59,15 +60,19 @@ class PlacoTick:
         floating = ref_model.joints[1].shortname() == "JointModelFreeFlyer"
 
         # The URDF's meshes are package://example-robot-data/... URIs.
-        os.environ.setdefault("ROS_PACKAGE_PATH", os.path.join(loader.model_path, "..", ".."))
+        share = os.path.normpath(os.path.join(loader.model_path, "..", ".."))
+        paths = [p for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p]
+        if share not in paths:
+            os.environ["ROS_PACKAGE_PATH"] = os.pathsep.join([share, *paths])
         self.robot = robot = placo.RobotWrapper(loader.df_path, placo.Flags.ignore_collisions)
         model = robot.model
         q = pin.neutral(model)  # PlaCo's model: free flyer + the URDF's joints
         if floating:
             q[:7] = q_ref[:7]
-        joints = [n for n in ref_model.names if n not in JOINT_TYPES_WITHOUT_NAME]
+        joints = [n for n in ref_model.names if n not in NOT_JOINTS]
         for name in joints:
-            q[model.idx_qs[model.getJointId(name)]] = q_ref[ref_model.idx_qs[ref_model.getJointId(name)]]
+            i_ref = ref_model.idx_qs[ref_model.getJointId(name)]
+            q[model.idx_qs[model.getJointId(name)]] = q_ref[i_ref]
         self.q_start = q
 
         self.solver = solver = placo.KinematicsSolver(robot)
@@ -93,7 +98,9 @@ class PlacoTick:
         if sc.com:
             solver.add_com_task(robot.com_world()).configure("com", "soft", ts.COM_COST**2)
         posture = solver.add_joints_task()
-        posture.set_joints({n: float(q[model.idx_qs[model.getJointId(n)]]) for n in joints if n not in sc.locked_joints})
+        posture.set_joints(
+            {n: float(robot.get_joint(n)) for n in joints if n not in sc.locked_joints}
+        )
         posture.configure("posture", "soft", ts.POSTURE_COST**2)
 
     def _reset_state(self) -> None:
@@ -157,8 +164,9 @@ def main() -> None:
         print(json.dumps(r))
     else:
         print(
-            f"placo {r['scenario']:6} nv {r['nv']:2}: median {r['median_us']:.0f} us, p99 "
-            f"{r['p99_us']:.0f} us, error mean {r['err_mean_mm']:.4f} / max {r['err_max_mm']:.4f} mm"
+            f"placo {r['scenario']:6} nv {r['nv']:2}: median {r['median_us']:.0f} us, "
+            f"p99 {r['p99_us']:.0f} us, error mean {r['err_mean_mm']:.4f} / "
+            f"max {r['err_max_mm']:.4f} mm"
         )
 
 

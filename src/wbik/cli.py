@@ -1,0 +1,132 @@
+"""The ``wbik`` command: run, check, robots, frames.
+
+Exit codes: 0 success, 2 user error (bad config, unknown name; one paragraph, no traceback),
+1 internal error.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import click
+
+from .errors import WbikError
+
+
+def _user_errors(fn):
+    """Turn a WbikError into a one-paragraph message and exit code 2."""
+    import functools
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except WbikError as exc:
+            click.echo(f"wbik: error: {exc}", err=True)
+            sys.exit(2)
+
+    return wrapper
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="wbik")
+def main():
+    """Whole-body inverse kinematics: run YAML task stacks on real robots."""
+
+
+@main.command()
+@click.argument("config", type=click.Path(dir_okay=False))
+@click.option("--summary", "summary_path", type=click.Path(dir_okay=False),
+              help="Write the run summary as JSON to this file.")
+@click.option("--duration", type=click.FloatRange(min=0, min_open=True),
+              help="Override the config's duration (s).")
+@click.option("--dt", type=click.FloatRange(min=0, min_open=True),
+              help="Override the config's time step (s).")
+@click.option("--quiet", "-q", is_flag=True, help="Print nothing but errors.")
+@_user_errors
+def run(config, summary_path, duration, dt, quiet):
+    """Run the task stack in CONFIG and print a summary table."""
+    from .config import load_setup
+    from .loop import run as run_loop
+
+    setup = load_setup(config, duration=duration, dt=dt)
+    record = run_loop(setup.solver, setup.configuration, setup.dt, setup.duration)
+    summary = {"config": str(config), **record.summary()}
+    if summary_path:
+        Path(summary_path).write_text(json.dumps(summary, indent=2) + "\n")
+    if not quiet:
+        click.echo(format_summary(summary))
+
+
+def format_summary(s: dict) -> str:
+    lines = [f"{s['robot']}: nq {s['nq']}, nv {s['nv']}, {s['ticks']} ticks of "
+             f"{s['dt'] * 1e3:g} ms",
+             f"{'task':<28} {'final error':>12} {'max error':>12}  detail"]
+    for name, e in s["tasks"].items():
+        detail = ""
+        if "final_position_error" in e:
+            detail = (f"pos {e['final_position_error']:.2e} m, "
+                      f"rot {e['final_orientation_error']:.2e} rad")
+        lines.append(f"{name:<28} {e['final_error']:>12.3e} {e['max_error']:>12.3e}  {detail}")
+    t = s["solve_time_us"]
+    lines.append(f"solve time: median {t['median']:.1f} us, p99 {t['p99']:.1f} us; "
+                 f"max limit violation {s['limits']['max_violation']:.3g}; "
+                 f"solver failures {s['solver_failures']}")
+    return "\n".join(lines)
+
+
+@main.command()
+@click.argument("config", type=click.Path(dir_okay=False))
+@_user_errors
+def check(config):
+    """Validate CONFIG (schema, robot, frame and joint names) without running it."""
+    from .config import load_setup
+
+    setup = load_setup(config)
+    click.echo(f"{config}: ok ({setup.robot.name}, {len(setup.tasks)} tasks, "
+               f"{setup.duration:g} s at dt {setup.dt:g} s)")
+
+
+@main.command()
+def robots():
+    """List the registry entries and every example-robot-data name."""
+    import yaml
+
+    from .resources import data_dir
+    from .robot import example_robot_data_names, registry_names
+
+    click.echo("registry (robots/):")
+    for name in registry_names():
+        entry = yaml.safe_load((data_dir("robots") / f"{name}.yaml").read_text()) or {}
+        click.echo(f"  {name:<10} {entry.get('description', '')}")
+    click.echo("example-robot-data:")
+    click.echo("  " + " ".join(example_robot_data_names()))
+
+
+@main.command()
+@click.argument("robot")
+@_user_errors
+def frames(robot):
+    """List ROBOT's frames, joints with their limits, and postures."""
+    from .robot import load_robot
+
+    r = load_robot(robot)
+    m = r.model
+    click.echo(f"{r.name}: nq {r.nq}, nv {r.nv}, floating base: {r.floating_base}")
+    click.echo("joints (lower, upper, velocity limit):")
+    limited = dict(zip(r.limited_q.tolist(), zip(r.lower, r.upper)))
+    for j in range(1, m.njoints):
+        lo_hi = limited.get(m.idx_qs[j])
+        rng = f"[{lo_hi[0]:+.4f}, {lo_hi[1]:+.4f}]" if lo_hi else "unlimited"
+        vel = r.velocity_limit[m.idx_vs[j]]
+        click.echo(f"  {m.names[j]:<32} {m.joints[j].shortname():<22} {rng:<20} {vel:g}")
+    click.echo("frames:" + "".join(f"\n  {f}" for f in r.frame_names))
+    if r.frames:
+        click.echo("roles: " + ", ".join(f"{k} = {v}" for k, v in r.frames.items()))
+    click.echo("postures: " + ", ".join(r.postures) + f" (default: {r.default_posture})")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,133 @@
+"""The YAML task-stack schema: typed, with defaults and units; validated before anything runs.
+
+Every key is documented in docs/config.md. Unknown keys are errors (a typo never passes
+silently).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field, PositiveFloat
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(allow_inf_nan=False, ge=0.0)]
+Vector3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
+Quaternion = Annotated[list[Finite], Field(min_length=4, max_length=4)]
+Weight = Union[NonNegative, Annotated[list[NonNegative], Field(min_length=1)]]
+Gain = Annotated[float, Field(gt=0.0, le=1.0)]
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class RobotSpec(Strict):
+    name: str | None = None
+    urdf: str | None = None
+    package_dirs: list[str] = []
+    srdf: str | None = None
+    floating_base: bool = False
+    locked_joints: list[str] | None = None
+
+
+class Target(Strict):
+    """Where a task should go. Parts left out are held at their initial value."""
+
+    relative: bool = False  # position/rotation are offsets from the initial value
+    position: Vector3 | None = None  # m, world axes
+    quat_wxyz: Quaternion | None = None
+    rotation_vector: Vector3 | None = None  # rad, axis * angle
+    rpy: Vector3 | None = None  # rad, roll-pitch-yaw convenience (converted at once)
+    posture: str | None = None  # posture task: a named posture of the robot
+    joints: dict[str, Finite] | None = None  # posture task: joint values over the posture
+
+
+class TaskBase(Strict):
+    name: str | None = None
+    gain: Gain = 1.0
+    priority: Annotated[int, Field(ge=0)] = 0
+
+
+class FrameTaskSpec(TaskBase):
+    type: Literal["frame"]
+    frame: str
+    position_weight: Weight = 1.0
+    orientation_weight: Weight = 1.0
+    target: Target = Target()
+
+
+class PositionTaskSpec(TaskBase):
+    type: Literal["position"]
+    frame: str
+    offset: Vector3 = [0.0, 0.0, 0.0]  # m, in the frame's axes
+    weight: Weight = 1.0
+    target: Target = Target()
+
+
+class OrientationTaskSpec(TaskBase):
+    type: Literal["orientation"]
+    frame: str
+    weight: Weight = 1.0
+    target: Target = Target()
+
+
+class ComTaskSpec(TaskBase):
+    type: Literal["com"]
+    weight: Weight = 1.0
+    target: Target = Target()
+
+
+class PostureTaskSpec(TaskBase):
+    type: Literal["posture"]
+    weight: Weight = 1e-3
+    target: Target = Target()
+
+
+class DampingTaskSpec(TaskBase):
+    type: Literal["damping"]
+    weight: Weight = 1e-6
+
+
+TaskSpec = Annotated[
+    Union[FrameTaskSpec, PositionTaskSpec, OrientationTaskSpec, ComTaskSpec, PostureTaskSpec,
+          DampingTaskSpec],
+    Field(discriminator="type"),
+]
+TASK_TYPES = ("frame", "position", "orientation", "com", "posture", "damping")
+
+
+class JointLimitsSpec(Strict):
+    enabled: bool = True
+    margin: NonNegative = 0.0  # rad or m kept away from each limit
+
+
+class VelocityLimitsSpec(Strict):
+    enabled: bool = True
+    scale: PositiveFloat = 1.0  # fraction of the URDF velocity limits
+
+
+class ConstraintsSpec(Strict):
+    joint_limits: JointLimitsSpec = JointLimitsSpec()
+    velocity_limits: VelocityLimitsSpec = VelocityLimitsSpec()
+
+
+class SolverSpec(Strict):
+    type: Literal["weighted"] = "weighted"
+    backend: str = "daqp"  # daqp, proxsuite, or any qpsolvers name
+    regularization: NonNegative = 1e-9
+
+
+class InitialSpec(Strict):
+    posture: str | None = None  # a named posture; default: the robot's default posture
+    joints: dict[str, Finite] = {}  # joint values over that posture
+
+
+class StackConfig(Strict):
+    robot: Union[str, RobotSpec]
+    initial: InitialSpec = InitialSpec()
+    dt: PositiveFloat = 0.005  # s
+    duration: PositiveFloat = 2.0  # s
+    tasks: Annotated[list[TaskSpec], Field(min_length=1)]
+    constraints: ConstraintsSpec = ConstraintsSpec()
+    solver: SolverSpec = SolverSpec()

@@ -1,0 +1,94 @@
+"""The control loop: each tick solve for the step, integrate it, and record what happened."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .configuration import Configuration
+from .solvers import WeightedSolver
+
+
+@dataclass
+class RunRecord:
+    """What a run did: time, q per tick, each task's error norms, solve times, violations."""
+
+    robot: str
+    nq: int
+    nv: int
+    dt: float
+    times: list[float] = field(default_factory=list)
+    q: list[np.ndarray] = field(default_factory=list)  # q[0] is the start
+    errors: dict[str, dict[str, list[float]]] = field(default_factory=dict)
+    solve_times: list[float] = field(default_factory=list)  # s, build + solve per tick
+    violations: list[float] = field(default_factory=list)  # past any position limit, per q
+    failures: int = 0
+
+    @property
+    def ticks(self) -> int:
+        return len(self.times)
+
+    def summary(self) -> dict:
+        """The run as plain numbers (the ``--summary`` JSON)."""
+        us = np.array(self.solve_times) * 1e6 if self.solve_times else np.zeros(1)
+        tasks = {}
+        for name, metrics in self.errors.items():
+            entry = {}
+            for metric, values in metrics.items():
+                key = "" if metric == "error" else metric.removesuffix("error")
+                entry[f"final_{key}error"] = values[-1]
+                entry[f"max_{key}error"] = max(values)
+            tasks[name] = entry
+        return {
+            "robot": self.robot,
+            "nq": self.nq,
+            "nv": self.nv,
+            "dt": self.dt,
+            "ticks": self.ticks,
+            "duration": self.ticks * self.dt,
+            "tasks": tasks,
+            "limits": {
+                "max_violation": max(self.violations[1:], default=0.0),
+                "initial_violation": self.violations[0] if self.violations else 0.0,
+            },
+            "solve_time_us": {"median": float(np.median(us)),
+                              "p99": float(np.percentile(us, 99)),
+                              "max": float(np.max(us))},
+            "solver_failures": self.failures,
+        }
+
+
+def run(solver: WeightedSolver, conf: Configuration, dt: float, duration: float,
+        on_tick: Callable[[float, Configuration], None] | None = None,
+        progress: Callable[[int, int], None] | None = None) -> RunRecord:
+    """Tick for ``duration`` seconds: ``on_tick(t, conf)`` may move targets before each solve.
+
+    The error of every task is recorded after each tick (what the tick achieved).
+    """
+    robot = conf.robot
+    ticks = max(1, int(round(duration / dt)))
+    rec = RunRecord(robot.name, robot.nq, robot.nv, dt)
+    rec.q.append(conf.q.copy())
+    rec.violations.append(robot.limit_violation(conf.q))
+    tasks = solver.stack.tasks
+    rec.errors = {t.name: {k: [] for k in t.errors(conf)} for t in tasks}
+    for k in range(1, ticks + 1):
+        t = k * dt
+        if on_tick is not None:
+            on_tick(t, conf)
+        dq = solver.solve(conf, dt)
+        rec.solve_times.append(solver.report.solve_time)
+        conf.integrate(dq)
+        rec.times.append(t)
+        rec.q.append(conf.q.copy())
+        rec.violations.append(robot.limit_violation(conf.q))
+        for task in tasks:
+            for metric, value in task.errors(conf).items():
+                rec.errors[task.name][metric].append(value)
+        if progress is not None:
+            progress(k, ticks)
+    rec.failures = solver.failures
+    return rec
