@@ -11,7 +11,7 @@ tasks:
     name: left_hand
     frame: gripper_left_base_link
     orientation_weight: 0.1
-    gain: 0.5
+    gain: 0.05   # 5 % of the error per 5 ms tick: a time constant of 0.1 s
     target:
       relative: true
       position: [0.15, 0.0, 0.10]

@@ -13,7 +13,7 @@ class WbikError(Exception):
 class UnknownNameError(WbikError, KeyError):
     """A robot, frame, joint, posture or option name that does not exist."""
 
-    def __init__(self, kind: str, name: str, choices: Iterable[str]):
+    def __init__(self, kind: str, name: str, choices: Iterable[str], context: str = ""):
         self.kind, self.name = kind, name
         self.choices = sorted(set(choices))
         near = difflib.get_close_matches(str(name), self.choices, n=5, cutoff=0.5)
@@ -23,7 +23,7 @@ class UnknownNameError(WbikError, KeyError):
             hint = "valid choices: " + ", ".join(self.choices)
         else:
             hint = f"{len(self.choices)} choices, e.g. " + ", ".join(self.choices[:8]) + ", ..."
-        super().__init__(f"unknown {kind} {name!r}: {hint}")
+        super().__init__(f"unknown {kind} {name!r}{context}: {hint}")
 
     def __str__(self) -> str:  # KeyError would quote the message
         return self.args[0]

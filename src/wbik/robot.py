@@ -98,18 +98,20 @@ class Robot:
         """Index of a frame given by its name or by a registry role such as ``end_effector``."""
         name = self.frames.get(name, name)
         if not self.model.existFrame(name):
-            raise UnknownNameError(f"frame of robot {self.name!r}", name,
-                                   [*self.frame_names, *self.frames])
+            raise UnknownNameError("frame", name, [*self.frame_names, *self.frames],
+                                   f" of robot {self.name!r}")
         return self.model.getFrameId(name)
 
     def joint_id(self, name: str) -> int:
         if not self.model.existJointName(name):
-            raise UnknownNameError(f"joint of robot {self.name!r}", name, self.joint_names)
+            raise UnknownNameError("joint", name, self.joint_names,
+                                   f" of robot {self.name!r}")
         return self.model.getJointId(name)
 
     def posture(self, name: str) -> np.ndarray:
         if name not in self.postures:
-            raise UnknownNameError(f"posture of robot {self.name!r}", name, self.postures)
+            raise UnknownNameError("posture", name, self.postures,
+                                   f" of robot {self.name!r}")
         return self.postures[name].copy()
 
     def set_joints(self, q: np.ndarray, values: dict[str, float]) -> np.ndarray:
@@ -248,7 +250,8 @@ def _set_by_name(model: pin.Model, q: np.ndarray, joints: dict, robot: str) -> n
     q = np.array(q, dtype=float)
     for joint, value in joints.items():
         if not model.existJointName(joint):
-            raise UnknownNameError(f"joint of robot {robot!r}", joint, list(model.names)[1:])
+            raise UnknownNameError("joint", joint, list(model.names)[1:],
+                                   f" of robot {robot!r}")
         q[model.idx_qs[model.getJointId(joint)]] = float(value)
     return q
 
@@ -259,7 +262,8 @@ def _lock_joints(model, visual, collision, postures, q_ref, locked, robot):
     for pattern in locked:  # a joint name or a glob such as "hand_*"
         matches = fnmatch.filter(names, pattern)
         if not matches:
-            raise UnknownNameError(f"joint of robot {robot!r} (locked_joints)", pattern, names)
+            raise UnknownNameError("joint", pattern, names,
+                                   f" of robot {robot!r} (locked_joints)")
         ids += [model.getJointId(j) for j in matches if model.getJointId(j) not in ids]
     geoms = [g for g in (visual, collision) if g is not None]
     reduced, reduced_geoms = pin.buildReducedModel(model, geoms, ids, q_ref)

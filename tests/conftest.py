@@ -1,0 +1,31 @@
+"""Shared fixtures: robots are loaded once per session (meshes make loading take ~0.5 s)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import wbik
+
+
+@pytest.fixture(scope="session")
+def robots():
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            cache[name] = wbik.load_robot(name)
+        return cache[name]
+
+    return get
+
+
+def random_configuration(robot: wbik.Robot, rng: np.random.Generator) -> np.ndarray:
+    """Uniform inside the joint limits; a random floating-base pose near the origin."""
+    q = robot.q0
+    q[robot.limited_q] = rng.uniform(robot.lower, robot.upper)
+    if robot.floating_base:
+        q[:3] = rng.uniform(-0.5, 0.5, 3)
+        q[3:7] = pin.Quaternion(pin.exp3(rng.uniform(-1, 1, 3))).coeffs()  # x y z w
+    return q
