@@ -84,3 +84,14 @@ def test_robots_and_frames_commands():
 def test_check_ok():
     res = wbik("check", str(CONFIGS / "panda_reach.yaml"))
     assert res.returncode == 0 and "ok" in res.stdout
+
+
+def test_readme_python_example_runs():
+    """The README's API example is real code: it runs and the hand gets near its target."""
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    code = readme.split("```python\n", 1)[1].split("```", 1)[0]
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300)
+    assert res.returncode == 0, res.stderr
+    errors = eval(res.stdout.strip().splitlines()[-1])  # the printed dict of floats
+    assert errors["position_error"] < 0.01

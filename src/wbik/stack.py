@@ -6,8 +6,9 @@ forms the QP over the step dq:
     minimise  1/2 dq^T H dq + g^T dq      subject to  lb <= dq <= ub
     H = sum_i J_i^T W_i J_i + lambda I,   g = sum_i J_i^T W_i (gain_i e_i)
 
-which is ``1/2 ||A dq + b||^2`` with A = sqrt(W) J, b = sqrt(W) gain e, plus the rows
-sqrt(lambda) I, 0 for the regularisation.
+that is ``1/2 ||A dq + b||^2 + lambda/2 ||dq||^2`` with A = sqrt(W) J, b = sqrt(W) gain e.
+Tasks whose Jacobian is a selection of the identity (posture, damping) skip the rows: they add
+their weights to the diagonal of H directly, which on a humanoid removes most of A's rows.
 """
 
 from __future__ import annotations
@@ -28,7 +29,8 @@ class QP:
     """The problem of one tick, inspectable and solvable by any QP solver.
 
     Arrays are owned by the stack and overwritten at the next ``build``; copy to keep them.
-    ``rows`` maps each task name to its rows of A and b.
+    ``rows`` maps each task with a dense Jacobian to its rows of A and b; ``diagonal`` maps
+    each identity-selection task (posture, damping) to the velocity indices it weighs.
     """
 
     H: np.ndarray
@@ -38,6 +40,7 @@ class QP:
     A: np.ndarray
     b: np.ndarray
     rows: dict[str, slice] = field(default_factory=dict)
+    diagonal: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 class Stack:
@@ -53,31 +56,34 @@ class Stack:
             raise WbikError(f"regularization must be >= 0, got {regularization}")
         self.nv = nv
         self.tasks = list(tasks)
-        # Rate limits first: the position box is clipped into them (see constraints.limits).
         self.constraints = list(constraints)
+        # Rate limits are evaluated first: the position box is clipped into them.
         self._rate = [c for c in constraints if c.kind == "rate"]
         self._position = [c for c in constraints if c.kind != "rate"]
         self._rate_dt = None
         self._rate_lb, self._rate_ub = np.zeros(nv), np.zeros(nv)
         self.regularization = regularization
-        m = sum(t.dim for t in self.tasks)
+
+        dense = [t for t in self.tasks if t.selection is None]
+        diagonal = [t for t in self.tasks if t.selection is not None]
         rows, start = {}, 0
-        for t in self.tasks:
+        for t in dense:
             rows[t.name] = slice(start, start + t.dim)
             start += t.dim
-        # The regularisation lambda ||dq||^2 rides along as nv constant rows under the tasks,
-        # so forming H = A^T A includes it at no extra cost.
-        A = np.zeros((m + nv, nv))
-        A[m:] = np.sqrt(regularization) * np.eye(nv)
-        b = np.zeros(m + nv)
-        sqrt_w = np.concatenate([np.sqrt(t.weight) for t in self.tasks] + [np.ones(nv)])
-        gain = np.concatenate([np.full(t.dim, t.gain) for t in self.tasks] + [np.ones(nv)])
-        self._m = m
-        self._scale_rows = sqrt_w[:m, None].copy()
-        self._scale_b = (sqrt_w * gain)[:m].copy()
-        self._views = [(t, A[rows[t.name]], b[rows[t.name]]) for t in self.tasks]
+        m = start
+        A, b = np.zeros((m, nv)), np.zeros(m)
+        self._dense = [(t, A[rows[t.name]], b[rows[t.name]]) for t in dense]
+        self._scale_rows = np.concatenate([np.sqrt(t.weight) for t in dense] + [np.zeros(0)])[:, None]
+        self._scale_b = np.concatenate([np.sqrt(t.weight) * t.gain for t in dense] + [np.zeros(0)])
+        # Diagonal tasks: constant contribution to H's diagonal, residuals scattered into g.
+        self._h_diagonal = np.full(nv, float(regularization))
+        self._diagonal = []
+        for t in diagonal:
+            np.add.at(self._h_diagonal, t.selection, t.weight)
+            self._diagonal.append((t, np.zeros(t.dim), t.weight * t.gain, t.selection_index))
         self.qp = QP(H=np.zeros((nv, nv)), g=np.zeros(nv), lb=np.zeros(nv), ub=np.zeros(nv),
-                     A=A, b=b, rows=rows)
+                     A=A, b=b, rows=rows, diagonal={t.name: t.selection for t in diagonal})
+        self._H_diag_view = self.qp.H.reshape(-1)[:: nv + 1]  # a view on H's diagonal
 
     def task(self, name: str) -> Task:
         for t in self.tasks:
@@ -100,13 +106,17 @@ class Stack:
 
     def build(self, conf: Configuration, dt: float) -> QP:
         """Evaluate all tasks and constraints at conf (already updated) into the QP."""
-        qp, m = self.qp, self._m
-        for task, J, e in self._views:  # raw residuals and Jacobians, written in place ...
+        qp = self.qp
+        for task, J, e in self._dense:  # raw residuals and Jacobians, written in place ...
             task.compute(conf, e, J)
-        A, b = qp.A[:m], qp.b[:m]  # ... then scaled by sqrt(weight) (and the gain for b)
+        A, b = qp.A, qp.b  # ... then scaled by sqrt(weight) (and the gain for b)
         np.multiply(A, self._scale_rows, out=A)
         np.multiply(b, self._scale_b, out=b)
-        np.matmul(qp.A.T, qp.A, out=qp.H)
-        np.matmul(qp.A.T, qp.b, out=qp.g)
+        np.matmul(A.T, A, out=qp.H)
+        np.matmul(A.T, b, out=qp.g)
+        self._H_diag_view += self._h_diagonal
+        for task, e, scale, index in self._diagonal:
+            task.compute(conf, e, None)
+            qp.g[index] += scale * e
         self.bounds(conf, dt, qp.lb, qp.ub)
         return qp

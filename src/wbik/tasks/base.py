@@ -34,6 +34,9 @@ class Task:
     """
 
     dim: int = 0
+    # Velocity indices when J is a selection of the identity (posture, damping); the stack
+    # then adds the weights to H's diagonal instead of stacking rows. None: J is dense.
+    selection: np.ndarray | None = None
 
     def __init__(self, name: str, weight=1.0, gain: float = 1.0, priority: int = 0):
         self.name = name
@@ -43,8 +46,11 @@ class Task:
         self.gain = float(gain)
         self.priority = int(priority)
 
-    def compute(self, conf: Configuration, e: np.ndarray, J: np.ndarray) -> None:
-        """Write the residual e (dim) and its Jacobian J (dim x nv) at conf."""
+    def compute(self, conf: Configuration, e: np.ndarray, J: np.ndarray | None) -> None:
+        """Write the residual e (dim) and its Jacobian J (dim x nv) at conf.
+
+        For a selection task J may be None: only e is needed then.
+        """
         raise NotImplementedError
 
     def evaluate(self, conf: Configuration) -> tuple[np.ndarray, np.ndarray]:

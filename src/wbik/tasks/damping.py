@@ -13,6 +13,8 @@ class DampingTask(Task):
 
     def __init__(self, robot: Robot, weight=1e-6, priority: int = 0, name: str = "damping"):
         self.dim = robot.nv
+        self.selection = np.arange(robot.nv)
+        self.selection_index = slice(0, robot.nv)
         super().__init__(name, weight, 1.0, priority)
         self._identity = np.eye(robot.nv)
 
@@ -24,4 +26,5 @@ class DampingTask(Task):
 
     def compute(self, conf, e, J):
         e[:] = 0.0
-        J[:] = self._identity
+        if J is not None:
+            J[:] = self._identity

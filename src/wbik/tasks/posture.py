@@ -6,7 +6,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import WbikError
-from ..robot import Robot
+from ..robot import Robot, as_index
 from .base import Task
 
 
@@ -23,10 +23,11 @@ class PostureTask(Task):
                  name: str = "posture"):
         self.model = robot.model
         start = 6 if robot.floating_base else 0
-        self.indices = np.arange(start, robot.nv)
-        self.dim = len(self.indices)
+        self.selection = np.arange(start, robot.nv)
+        self.selection_index = as_index(self.selection)
+        self.dim = len(self.selection)
         super().__init__(name, weight, gain, priority)
-        self._selection = np.eye(robot.nv)[self.indices]
+        self._identity = np.eye(robot.nv)[self.selection]
         self.target = robot.q0
 
     def set_target(self, q) -> None:
@@ -39,5 +40,6 @@ class PostureTask(Task):
         self.target = conf.q.copy()
 
     def compute(self, conf, e, J):
-        e[:] = pin.difference(self.model, self.target, conf.q)[self.indices]
-        J[:] = self._selection
+        e[:] = pin.difference(self.model, self.target, conf.q)[self.selection_index]
+        if J is not None:
+            J[:] = self._identity
