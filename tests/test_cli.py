@@ -22,12 +22,12 @@ def wbik(*args, cwd=None):
 @pytest.mark.parametrize("config", sorted(p.name for p in CONFIGS.glob("*.yaml")))
 def test_every_example_config_runs_and_reaches(tmp_path, config):
     out = tmp_path / "summary.json"
-    res = wbik("run", str(CONFIGS / config), "--summary", str(out), "--duration", "1.5")
+    res = wbik("run", str(CONFIGS / config), "--summary", str(out))
     assert res.returncode == 0, res.stderr
     s = json.loads(out.read_text())
     for key in ("robot", "nq", "nv", "ticks", "tasks", "limits", "solve_time_us"):
         assert key in s
-    assert s["ticks"] == 300
+    assert s["ticks"] == round(s["duration"] / s["dt"])
     assert s["limits"]["max_violation"] == 0.0
     assert s["solver_failures"] == 0
     assert s["solve_time_us"]["median"] > 0 and s["solve_time_us"]["p99"] >= s["solve_time_us"]["median"]

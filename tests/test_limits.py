@@ -45,7 +45,7 @@ class _Broken:
     def __init__(self, result):
         self.result = result
 
-    def solve(self, qp):
+    def solve(self, *args):
         return self.result
 
 

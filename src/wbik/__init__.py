@@ -4,14 +4,16 @@ from .configuration import Configuration
 from .constraints import ConfigurationLimit, VelocityLimit
 from .errors import ConfigError, UnknownNameError, WbikError
 from .robot import Robot, load_robot
-from .solvers import WeightedSolver
-from .stack import QP, Stack
+from .solvers import ClassicalSolver, HierarchicalSolver, WeightedSolver
+from .qp import QP
+from .stack import Stack
 from .tasks import (ComTask, DampingTask, FrameTask, OrientationTask, PositionTask,
                     PostureTask, Task)
 
 __version__ = "0.1.0"
 
-__all__ = ["Robot", "load_robot", "Configuration", "Stack", "QP", "WeightedSolver", "Task",
+__all__ = ["Robot", "load_robot", "Configuration", "Stack", "QP", "WeightedSolver", "HierarchicalSolver",
+           "ClassicalSolver", "Task",
            "FrameTask", "PositionTask", "OrientationTask", "ComTask", "PostureTask",
            "DampingTask", "ConfigurationLimit", "VelocityLimit", "WbikError",
            "UnknownNameError", "ConfigError"]

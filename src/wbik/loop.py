@@ -9,7 +9,17 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .configuration import Configuration
-from .solvers import WeightedSolver
+from .tasks.base import Task
+
+SLACK_TOLERANCE = 1e-8  # a level that moved a higher level's rows by more than this
+
+
+def conditioning(task: Task, conf: Configuration) -> tuple[float, float]:
+    """Smallest singular value of the task's Jacobian and sqrt(det(J J^T))."""
+    J = task.evaluate(conf)[1]
+    s = np.linalg.svd(J, compute_uv=False)
+    smallest = float(s[-1]) if len(s) == J.shape[0] else 0.0
+    return smallest, float(np.prod(s)) if len(s) == J.shape[0] else 0.0
 
 
 @dataclass
@@ -26,6 +36,11 @@ class RunRecord:
     solve_times: list[float] = field(default_factory=list)  # s, build + solve per tick
     violations: list[float] = field(default_factory=list)  # past any position limit, per q
     failures: int = 0
+    # conditioning of each task's Jacobian over the run: smallest singular value, and the
+    # manipulability sqrt(det(J J^T)) (0 when J has fewer independent columns than rows)
+    singular: dict[str, list[float]] = field(default_factory=dict)
+    manipulability: dict[str, list[float]] = field(default_factory=dict)
+    levels: list[dict] = field(default_factory=list)  # per tick: per level residual, slack
 
     @property
     def ticks(self) -> int:
@@ -41,7 +56,17 @@ class RunRecord:
                 key = "" if metric == "error" else metric.removesuffix("error")
                 entry[f"final_{key}error"] = values[-1]
                 entry[f"max_{key}error"] = max(values)
+            if self.singular.get(name):
+                entry["min_singular_value"] = min(self.singular[name])
+                entry["min_manipulability"] = min(self.manipulability[name])
             tasks[name] = entry
+        levels = []
+        for k, first in enumerate(self.levels[0] if self.levels else []):
+            residuals = [tick[k]["residual"] for tick in self.levels]
+            slacks = [tick[k]["slack"] for tick in self.levels]
+            levels.append({"priority": first["priority"], "final_residual": residuals[-1],
+                           "max_residual": max(residuals), "max_slack": max(slacks),
+                           "ticks_with_slack": sum(s > SLACK_TOLERANCE for s in slacks)})
         return {
             "robot": self.robot,
             "nq": self.nq,
@@ -58,15 +83,20 @@ class RunRecord:
                               "p99": float(np.percentile(us, 99)),
                               "max": float(np.max(us))},
             "solver_failures": self.failures,
+            "levels": levels,
+            "ticks_with_slack": sum(any(lv["slack"] > SLACK_TOLERANCE for lv in tick)
+                                    for tick in self.levels),
         }
 
 
-def run(solver: WeightedSolver, conf: Configuration, dt: float, duration: float,
+def run(solver, conf: Configuration, dt: float, duration: float,
         on_tick: Callable[[float, Configuration], None] | None = None,
         progress: Callable[[int, int], None] | None = None) -> RunRecord:
     """Tick for ``duration`` seconds: ``on_tick(t, conf)`` may move targets before each solve.
 
-    The error of every task is recorded after each tick (what the tick achieved).
+    ``solver`` is any of wbik.solvers (weighted, hierarchical, classical). Recorded after each
+    tick (what the tick achieved): every task's error, its Jacobian's conditioning, and the
+    solver's per-level residuals and slack.
     """
     robot = conf.robot
     ticks = max(1, int(round(duration / dt)))
@@ -75,6 +105,9 @@ def run(solver: WeightedSolver, conf: Configuration, dt: float, duration: float,
     rec.violations.append(robot.limit_violation(conf.q))
     tasks = solver.stack.tasks
     rec.errors = {t.name: {k: [] for k in t.errors(conf)} for t in tasks}
+    dense = [t for t in tasks if t.selection is None]  # identity selections: all s = 1
+    rec.singular = {t.name: [] for t in dense}
+    rec.manipulability = {t.name: [] for t in dense}
     for k in range(1, ticks + 1):
         t = k * dt
         if on_tick is not None:
@@ -88,6 +121,12 @@ def run(solver: WeightedSolver, conf: Configuration, dt: float, duration: float,
         for task in tasks:
             for metric, value in task.errors(conf).items():
                 rec.errors[task.name][metric].append(value)
+        for task in dense:
+            smallest, manipulability = conditioning(task, conf)
+            rec.singular[task.name].append(smallest)
+            rec.manipulability[task.name].append(manipulability)
+        rec.levels.append([{"priority": lv.priority, "residual": lv.residual, "slack": lv.slack}
+                           for lv in solver.levels()])
         if progress is not None:
             progress(k, ticks)
     rec.failures = solver.failures

@@ -13,34 +13,12 @@ their weights to the diagonal of H directly, which on a humanoid removes most of
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
 from .configuration import Configuration
 from .errors import UnknownNameError, WbikError
+from .qp import INF, QP
 from .tasks.base import Task
-
-INF = 1e20  # what both QP back ends read as "no bound"
-
-
-@dataclass
-class QP:
-    """The problem of one tick, inspectable and solvable by any QP solver.
-
-    Arrays are owned by the stack and overwritten at the next ``build``; copy to keep them.
-    ``rows`` maps each task with a dense Jacobian to its rows of A and b; ``diagonal`` maps
-    each identity-selection task (posture, damping) to the velocity indices it weighs.
-    """
-
-    H: np.ndarray
-    g: np.ndarray
-    lb: np.ndarray
-    ub: np.ndarray
-    A: np.ndarray
-    b: np.ndarray
-    rows: dict[str, slice] = field(default_factory=dict)
-    diagonal: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 class Stack:
@@ -81,9 +59,28 @@ class Stack:
         for t in diagonal:
             np.add.at(self._h_diagonal, t.selection, t.weight)
             self._diagonal.append((t, np.zeros(t.dim), t.weight * t.gain, t.selection_index))
+        # Their rows sqrt(W) I[selection] are constant: kept for least_squares().
+        self._diagonal_rows = np.zeros((sum(t.dim for t in diagonal), nv))
+        r = 0
+        for t in diagonal:
+            self._diagonal_rows[r + np.arange(t.dim), t.selection] = np.sqrt(t.weight)
+            r += t.dim
         self.qp = QP(H=np.zeros((nv, nv)), g=np.zeros(nv), lb=np.zeros(nv), ub=np.zeros(nv),
                      A=A, b=b, rows=rows, diagonal={t.name: t.selection for t in diagonal})
         self._H_diag_view = self.qp.H.reshape(-1)[:: nv + 1]  # a view on H's diagonal
+
+    @property
+    def priorities(self) -> list[int]:
+        return sorted({t.priority for t in self.tasks})
+
+    def least_squares(self) -> tuple[np.ndarray, np.ndarray]:
+        """All rows of the last build as one system: cost = 1/2 ||A dq + b||^2 (+ lambda).
+
+        Dense tasks first (``qp.rows``), then the identity-selection tasks. New arrays.
+        """
+        b_diag = [np.sqrt(t.weight) * t.gain * e for t, e, _, _ in self._diagonal]
+        return (np.vstack([self.qp.A, self._diagonal_rows]),
+                np.concatenate([self.qp.b, *b_diag]))
 
     def task(self, name: str) -> Task:
         for t in self.tasks:

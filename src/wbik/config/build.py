@@ -12,7 +12,7 @@ from ..configuration import Configuration
 from ..constraints import ConfigurationLimit, VelocityLimit
 from ..errors import WbikError
 from ..robot import Robot, load_robot
-from ..solvers import WeightedSolver
+from ..solvers import ClassicalSolver, HierarchicalSolver, WeightedSolver
 from ..stack import Stack
 from ..tasks import (ComTask, DampingTask, FrameTask, OrientationTask, PositionTask,
                      PostureTask, Task)
@@ -28,7 +28,7 @@ class Setup:
     robot: Robot
     configuration: Configuration
     stack: Stack
-    solver: WeightedSolver
+    solver: WeightedSolver | HierarchicalSolver | ClassicalSolver
     dt: float
     duration: float
     source: str = ""
@@ -81,7 +81,14 @@ def build_setup(cfg: StackConfig, src: Source) -> Setup:
         constraints.append(at(("constraints", "joint_limits"), ConfigurationLimit, robot,
                               cfg.constraints.joint_limits.margin))
     stack = at(("tasks",), Stack, robot.nv, tasks, constraints, cfg.solver.regularization)
-    solver = at(("solver", "backend"), WeightedSolver, stack, cfg.solver.backend)
+    sv = cfg.solver
+    if sv.type == "classical":
+        solver = ClassicalSolver(stack, sv.damping)
+    elif sv.type == "hierarchical":
+        solver = at(("solver", "backend"), HierarchicalSolver, stack, sv.backend,
+                    sv.rank_tolerance)
+    else:
+        solver = at(("solver", "backend"), WeightedSolver, stack, sv.backend)
     return Setup(robot, conf, stack, solver, cfg.dt, cfg.duration, src.path)
 
 

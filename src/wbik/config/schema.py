@@ -113,9 +113,11 @@ class ConstraintsSpec(Strict):
 
 
 class SolverSpec(Strict):
-    type: Literal["weighted"] = "weighted"
-    backend: str = "daqp"  # daqp, proxsuite, or any qpsolvers name
-    regularization: NonNegative = 1e-9
+    type: Literal["weighted", "hierarchical", "classical"] = "weighted"
+    backend: str = "daqp"  # daqp, proxsuite, or any qpsolvers name (weighted, hierarchical)
+    regularization: NonNegative = 1e-9  # lambda ||dq||^2 in each QP
+    damping: NonNegative = 1e-6  # classical: lambda of the damped pseudo-inverse
+    rank_tolerance: Annotated[float, Field(gt=0.0, lt=1.0)] = 1e-9  # hierarchical
 
 
 class InitialSpec(Strict):

@@ -1,7 +1,12 @@
-"""QP back ends for a box-constrained QP: daqp, proxsuite (kept and warm-started), qpsolvers.
+"""QP back ends: daqp, proxsuite (kept and warm-started), and any solver of qpsolvers.
 
-Each back end solves ``min 1/2 x^T H x + g^T x  s.t.  lb <= x <= ub`` and returns x, or None
-when the solve failed (never NaN).
+Each back end solves
+
+    minimise 1/2 x^T H x + g^T x   subject to   lb <= x <= ub   (optional box)
+                                                l <= C x <= u   (optional general rows)
+                                                E x = f         (optional equalities)
+
+and returns x, or None when the solve failed (never NaN). Bounds at +-INF mean "none".
 """
 
 from __future__ import annotations
@@ -9,80 +14,116 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import UnknownNameError
-from ..stack import QP
+from ..qp import INF
 
 
 class DaqpBackend:
-    """daqp's dual active-set method; bounds are passed as simple bounds."""
+    """daqp's dual active-set method; the box is passed as simple bounds, equalities as rows
+    of sense 5.
+
+    eps_prox < 0 lets daqp regularise a Hessian only if it must; eps_prox > 0 forces its
+    proximal-point iterations, which converge to the exact solution of an ill-conditioned
+    Hessian (a lower priority level, nearly singular on the directions the levels above
+    fix) at the cost of a well-conditioned one.
+    """
 
     name = "daqp"
 
-    def __init__(self, nv: int, eps: float = 1e-10):
+    def __init__(self, eps: float = 1e-10, eps_prox: float = -1.0):
         import daqp
 
         self._solve = daqp.solve
-        self._A = np.zeros((0, nv))
-        self._sense = np.zeros(nv, dtype=np.intc)
-        self._settings = {"primal_tol": eps}
+        self._settings = {"primal_tol": eps, "eps_prox": eps_prox}
+        self._cache = {}  # shapes -> (empty A, sense): allocated once per shape
 
-    def solve(self, qp: QP):
-        x, _, exitflag, _ = self._solve(qp.H, qp.g, self._A, qp.ub, qp.lb, self._sense,
-                                        **self._settings)
+    def solve(self, H, g, lb=None, ub=None, C=None, l=None, u=None, E=None, f=None):
+        n = len(g)
+        nb = 0 if lb is None else n
+        mi = 0 if C is None else len(C)
+        me = 0 if E is None else len(E)
+        key = (n, nb, mi, me)
+        if key not in self._cache:
+            sense = np.zeros(nb + mi + me, dtype=np.intc)
+            sense[nb + mi:] = 5
+            self._cache[key] = (np.zeros((0, n)), sense)
+        A, sense = self._cache[key]
+        if mi or me:
+            A = np.vstack([m for m in (C, E) if m is not None])
+        upper = [v for v in (ub, u, f) if v is not None]
+        lower = [v for v in (lb, l, f) if v is not None]
+        upper = upper[0] if len(upper) == 1 else np.concatenate(upper) if upper else np.zeros(0)
+        lower = lower[0] if len(lower) == 1 else np.concatenate(lower) if lower else np.zeros(0)
+        x, _, exitflag, _ = self._solve(H, g, A, upper, lower, sense, **self._settings)
         return x if exitflag > 0 else None
 
 
 class ProxsuiteBackend:
-    """proxqp dense with box constraints; the solver object lives across ticks, warm-started
-    from the previous tick's primal and dual solution."""
+    """proxqp dense. One solver object per problem shape lives across ticks, warm-started
+    from its previous primal and dual solution."""
 
     name = "proxsuite"
 
-    def __init__(self, nv: int, eps: float = 1e-9):
+    def __init__(self, eps: float = 1e-9):
         import proxsuite
 
         self._proxqp = proxsuite.proxqp
-        self._qp = proxsuite.proxqp.dense.QP(nv, 0, 0, True)
-        self._qp.settings.eps_abs = eps
-        self._qp.settings.eps_rel = 0.0
-        self._qp.settings.verbose = False
-        self._ready = False
+        self._eps = eps
+        self._solvers = {}  # (n, n_in, box) -> [QP, ready]
 
-    def solve(self, qp: QP):
-        s, guess = self._qp, self._proxqp.InitialGuess
-        if not self._ready:
+    def solve(self, H, g, lb=None, ub=None, C=None, l=None, u=None, E=None, f=None):
+        n, box = len(g), lb is not None
+        n_in, n_eq = (0 if C is None else len(C)), (0 if E is None else len(E))
+        key = (n, n_eq, n_in, box)
+        entry = self._solvers.get(key)
+        if entry is None:
+            qp = self._proxqp.dense.QP(n, n_eq, n_in, box)
+            qp.settings.eps_abs = self._eps
+            qp.settings.eps_rel = 0.0
+            qp.settings.verbose = False
+            entry = self._solvers[key] = [qp, False]
+        qp, ready = entry
+        guess = self._proxqp.InitialGuess
+        args = (H, g, E, f, C, l, u) + ((lb, ub) if box else ())
+        if not ready:
             # Warm start needs a previous result: asking for it on a fresh object segfaults.
-            s.settings.initial_guess = guess.NO_INITIAL_GUESS
-            s.init(qp.H, qp.g, None, None, None, None, None, qp.lb, qp.ub)
+            qp.settings.initial_guess = guess.NO_INITIAL_GUESS
+            qp.init(*args)
         else:
-            s.update(qp.H, qp.g, None, None, None, None, None, qp.lb, qp.ub)
-        s.solve()
-        self._ready = s.results.info.status == self._proxqp.QPSolverOutput.PROXQP_SOLVED
-        if not self._ready:
+            qp.update(*args)
+        qp.solve()
+        entry[1] = qp.results.info.status == self._proxqp.QPSolverOutput.PROXQP_SOLVED
+        if not entry[1]:
             return None  # and start cold next time
-        s.settings.initial_guess = guess.WARM_START_WITH_PREVIOUS_RESULT
-        return s.results.x
+        qp.settings.initial_guess = guess.WARM_START_WITH_PREVIOUS_RESULT
+        return qp.results.x
 
 
 class QpsolversBackend:
     """Any solver qpsolvers knows, by name (``quadprog``, ``osqp``, ``clarabel``, ...)."""
 
-    def __init__(self, nv: int, solver: str):
+    def __init__(self, solver: str):
         import qpsolvers
 
         if solver not in qpsolvers.available_solvers:
-            raise UnknownNameError("QP solver (installed in qpsolvers)", solver,
-                                   ["daqp", "proxsuite", *qpsolvers.available_solvers])
+            raise UnknownNameError("QP solver", solver,
+                                   ["daqp", "proxsuite", *qpsolvers.available_solvers],
+                                   " (installed for qpsolvers)")
         self.name = solver
         self._solve_qp = qpsolvers.solve_qp
 
-    def solve(self, qp: QP):
-        return self._solve_qp(qp.H, qp.g, lb=qp.lb, ub=qp.ub, solver=self.name)
+    def solve(self, H, g, lb=None, ub=None, C=None, l=None, u=None, E=None, f=None):
+        G = h = None
+        if C is not None:  # l <= C x <= u as two one-sided blocks, dropping infinite sides
+            up, lo = u < INF / 2, l > -INF / 2
+            G = np.vstack([C[up], -C[lo]])
+            h = np.concatenate([u[up], -l[lo]])
+        return self._solve_qp(H, g, G, h, E, f, lb=lb, ub=ub, solver=self.name)
 
 
-def make_backend(name: str, nv: int, **options):
+def make_backend(name: str, **options):
     """A back end by name: ``daqp``, ``proxsuite`` or any name of qpsolvers."""
     if name == "daqp":
-        return DaqpBackend(nv, **options)
+        return DaqpBackend(**options)
     if name in ("proxsuite", "proxqp"):
-        return ProxsuiteBackend(nv, **options)
-    return QpsolversBackend(nv, name)
+        return ProxsuiteBackend(**options)
+    return QpsolversBackend(name)

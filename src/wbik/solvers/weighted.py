@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -12,51 +11,63 @@ from ..configuration import Configuration
 from ..errors import WbikError
 from ..stack import Stack
 from .backends import make_backend
+from .report import LevelReport, StepReport, active_bounds
 
 DEFAULT_BACKEND = "daqp"
 
 
-@dataclass
-class StepReport:
-    """What the last solve did: ``ok`` False means the QP failed and the step is zero."""
+def check_dt(dt: float) -> None:
+    if not dt > 0:
+        raise WbikError(f"dt must be > 0, got {dt}")
 
-    ok: bool = True
-    status: str = "solved"
-    solve_time: float = 0.0  # seconds spent building and solving the QP
+
+def finite(x) -> bool:
+    return x is not None and math.isfinite(x.sum())
 
 
 class WeightedSolver:
     """One QP per tick over the step dq (see ``Stack``); bounds always hold on the result.
 
-    A failed solve (or a non-finite solution) is reported in ``report`` and ``failures`` and
-    yields a zero step, so the caller never receives NaN.
+    Priorities are ignored: every task is weighted against every other. A failed solve (or a
+    non-finite solution) is reported in ``report`` and counted in ``failures`` and yields a
+    zero step, so the caller never receives NaN.
     """
 
     def __init__(self, stack: Stack, backend: str = DEFAULT_BACKEND, **backend_options):
         self.stack = stack
-        self.backend = make_backend(backend, stack.nv, **backend_options)
+        self.backend = make_backend(backend, **backend_options)
         self.report = StepReport()
         self.failures = 0
-        self._zero = np.zeros(stack.nv)
+        self._dq = np.zeros(stack.nv)
 
     def solve(self, conf: Configuration, dt: float) -> np.ndarray:
         """The step dq (tangent space, length nv) for one tick of length dt."""
-        if not dt > 0:
-            raise WbikError(f"dt must be > 0, got {dt}")
+        check_dt(dt)
         t0 = time.perf_counter()
         qp = self.stack.build(conf, dt)
         try:
-            x = self.backend.solve(qp)
+            x = self.backend.solve(qp.H, qp.g, qp.lb, qp.ub)
         except (ValueError, RuntimeError, ArithmeticError) as exc:  # solver-side breakdown
             x, status = None, f"failed: {exc}"
         else:
             status = "solved" if x is not None else "failed"
-        if x is None or not math.isfinite(x.sum()):
+        report = self.report
+        if finite(x):
+            # Solver tolerances let x creep ~1e-6 past a bound: project onto the box.
+            self._dq = np.minimum(np.maximum(x, qp.lb), qp.ub)
+            report.ok, report.status = True, "solved"
+        else:
             self.failures += 1
-            self.report = StepReport(False, status if x is None else "failed: non-finite",
-                                     time.perf_counter() - t0)
-            return self._zero.copy()
-        # Solver tolerances let x creep ~1e-6 past a bound: project onto the box.
-        dq = np.minimum(np.maximum(x, qp.lb), qp.ub)
-        self.report = StepReport(True, "solved", time.perf_counter() - t0)
-        return dq
+            self._dq = np.zeros(self.stack.nv)
+            report.ok, report.status = False, status if x is None else "failed: non-finite"
+        report.solve_time = time.perf_counter() - t0
+        return self._dq.copy()
+
+    def levels(self) -> list[LevelReport]:
+        """The last solve, as one level: residual, active bounds (computed on demand)."""
+        qp, dq = self.stack.qp, self._dq
+        A, b = self.stack.least_squares()
+        return [LevelReport(min(self.stack.priorities, default=0),
+                            float(np.linalg.norm(A @ dq + b)),
+                            active_bounds(dq, qp.lb, qp.ub), 0.0, self.stack.nv,
+                            self.report.status)]

@@ -1,0 +1,93 @@
+"""The seeds' closed forms, with no inequalities: damped pseudo-inverse, weighted
+pseudo-inverse, null-space projection and the recursive prioritised solution.
+
+Used to cross-check the QP solvers and as a fast mode (``solver: classical``); with
+constraints, the result is clipped into the box afterwards, not optimised under it.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..configuration import Configuration
+from ..stack import Stack
+from .report import LevelReport, StepReport, active_bounds
+from .weighted import check_dt
+
+
+def damped_pinv(J: np.ndarray, damping: float = 0.0, rcond: float = 1e-12) -> np.ndarray:
+    """J^T (J J^T + lambda^2 I)^-1, computed by SVD: V diag(s / (s^2 + lambda^2)) U^T.
+
+    With damping 0 it is the Moore-Penrose pseudo-inverse (singular values below
+    rcond * s_max dropped). The SVD form is exact for any shape and rank, where the normal
+    equations would square the condition number.
+    """
+    U, s, Vt = np.linalg.svd(J, full_matrices=False)
+    if damping > 0:
+        inv = s / (s**2 + damping**2)
+    else:
+        inv = np.zeros_like(s)
+        keep = s > rcond * (s[0] if len(s) else 0.0)
+        inv[keep] = 1.0 / s[keep]
+    return (Vt.T * inv) @ U.T
+
+
+def weighted_pinv(J: np.ndarray, C: np.ndarray, W: np.ndarray) -> np.ndarray:
+    """J# = (J^T C J + W)^-1 J^T C: the minimiser of ||J dq - y||_C^2 + ||dq||_W^2 is J# y."""
+    return np.linalg.solve(J.T @ C @ J + W, J.T @ C)
+
+
+def nullspace_projector(J: np.ndarray, rcond: float = 1e-9) -> np.ndarray:
+    """N = I - J^+ J: moving along N dq leaves J dq unchanged."""
+    return np.eye(J.shape[1]) - damped_pinv(J, 0.0, rcond) @ J
+
+
+def prioritized(levels: list[tuple[np.ndarray, np.ndarray]], damping: float = 0.0,
+                rcond: float = 1e-9) -> np.ndarray:
+    """The recursive solution dq = sum_i N_i dq_i, dq_i = (J_i N_i)^# (w_i - J_i sum_k<i N_k dq_k).
+
+    ``levels`` is [(J_i, w_i)], highest priority first; N_1 = I and N_{i+1} projects onto the
+    null space of J_1..J_i.
+    """
+    n = levels[0][0].shape[1]
+    dq, N = np.zeros(n), np.eye(n)
+    for J, w in levels:
+        JN = J @ N
+        dq = dq + N @ (damped_pinv(JN, damping, rcond) @ (w - J @ dq))
+        N = N - damped_pinv(JN, 0.0, rcond) @ JN
+    return dq
+
+
+class ClassicalSolver:
+    """Priority levels of the stack solved by ``prioritized`` (desired w_i = -gain e_i)."""
+
+    def __init__(self, stack: Stack, damping: float = 1e-6):
+        self.stack = stack
+        self.damping = float(damping)
+        self.levels = [Stack(stack.nv, [t for t in stack.tasks if t.priority == p])
+                       for p in stack.priorities]
+        self._lb, self._ub = np.zeros(stack.nv), np.zeros(stack.nv)
+        self.report = StepReport()
+        self.failures = 0
+
+    def solve(self, conf: Configuration, dt: float) -> np.ndarray:
+        check_dt(dt)
+        t0 = time.perf_counter()
+        systems = []
+        for level in self.levels:
+            level.build(conf, dt)
+            A, b = level.least_squares()
+            systems.append((A, -b))
+        dq = prioritized(systems, self.damping)
+        self.stack.bounds(conf, dt, self._lb, self._ub)
+        dq = np.minimum(np.maximum(dq, self._lb), self._ub)
+        self._systems, self._dq = systems, dq
+        self.report = StepReport(True, "solved", time.perf_counter() - t0)
+        return dq.copy()
+
+    def levels(self) -> list[LevelReport]:
+        active = active_bounds(self._dq, self._lb, self._ub)
+        return [LevelReport(p, float(np.linalg.norm(A @ self._dq - w)), active)
+                for p, (A, w) in zip(self.stack.priorities, self._systems)]

@@ -1,0 +1,131 @@
+"""The hierarchical solver: one QP per priority level, each keeping what the levels above
+achieved, the joint and velocity limits holding at every level.
+
+Level k minimises its own cost 1/2 ||A_k dq + b_k||^2 (+ lambda/2 ||dq||^2) under the box
+lb <= dq <= ub and the equalities A_j dq = A_j dq_{k-1} for every level j < k. All
+minimisers of a least-squares cost share A dq, so these equalities are exactly "keep what
+level j achieved" (its optimal set), and dq_{k-1} satisfies them: no level can make the
+tick infeasible. A level whose QP still fails is dropped (reported), the levels above kept.
+Single level: the weighted solver's QP, so the same step.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import scipy.linalg
+
+from ..configuration import Configuration
+from ..stack import Stack
+from .backends import make_backend
+from .report import LevelReport, StepReport, active_bounds
+from .weighted import DEFAULT_BACKEND, check_dt, finite
+
+
+LOWER_EPS_PROX = 1e-8
+
+
+def independent_rows(E: np.ndarray, tolerance: float) -> np.ndarray:
+    """A maximal set of linearly independent rows of E (rank-revealing pivoted QR)."""
+    if not len(E):
+        return E
+    _, R, order = scipy.linalg.qr(E.T, mode="economic", pivoting=True, check_finite=False)
+    diag = np.abs(np.diag(R))
+    rank = int(np.sum(diag > tolerance * diag[0])) if diag[0] > 0 else 0
+    return E[np.sort(order[:rank])]
+
+
+class HierarchicalSolver:
+    """Strict priorities between the stack's levels (task.priority, 0 = highest)."""
+
+    def __init__(self, stack: Stack, backend: str = DEFAULT_BACKEND,
+                 rank_tolerance: float = 1e-9, **backend_options):
+        self.stack = stack
+        self.priorities = stack.priorities
+        self.levels_ = [Stack(stack.nv, [t for t in stack.tasks if t.priority == p],
+                              regularization=stack.regularization) for p in self.priorities]
+        self.backend = make_backend(backend, **backend_options)
+        # Below the top level the Hessian is nearly singular on the directions the levels
+        # above fix: daqp then runs its proximal-point iterations (same solution, well
+        # conditioned, and ~20x faster here than a direct solve).
+        self.lower_backend = (make_backend(backend, **{"eps_prox": LOWER_EPS_PROX,
+                                                       **backend_options})
+                              if backend == "daqp" else self.backend)
+        self.rank_tolerance = rank_tolerance
+        self.report = StepReport()
+        self.failures = 0
+        self._lb, self._ub = np.zeros(stack.nv), np.zeros(stack.nv)
+        self._dq = np.zeros(stack.nv)
+        self._trace = []  # per level: (status, step after the level)
+
+    def _solve_level(self, qp, E, dq):
+        """Level QP under the box and E dq' = E dq; None if it fails."""
+        lb, ub = self._lb, self._ub
+        if E is None:
+            return self.backend.solve(qp.H, qp.g, lb, ub)
+        solve = self.lower_backend.solve
+        try:
+            sol = solve(qp.H, qp.g, lb, ub, E=E, f=E @ dq)
+        except (ValueError, RuntimeError, ArithmeticError):
+            sol = None
+        if finite(sol):
+            return sol
+        # Dependent rows (say, more constraints above than joints) can stall the solver:
+        # keep an independent subset, which constrains the same steps.
+        E = independent_rows(E, self.rank_tolerance)
+        return solve(qp.H, qp.g, lb, ub, E=E, f=E @ dq) if len(E) else solve(qp.H, qp.g, lb, ub)
+
+    def solve(self, conf: Configuration, dt: float) -> np.ndarray:
+        check_dt(dt)
+        t0 = time.perf_counter()
+        self.stack.bounds(conf, dt, self._lb, self._ub)
+        dq, kept = None, []  # kept: rows of the levels solved so far
+        trace = self._trace = []
+        for k, level in enumerate(self.levels_):
+            qp = level.build(conf, dt)
+            try:
+                sol = self._solve_level(qp, np.vstack(kept) if kept else None, dq)
+            except (ValueError, RuntimeError, ArithmeticError):
+                sol = None
+            if not finite(sol):
+                trace.append(("failed: level dropped", dq))
+                if dq is None:
+                    break  # the highest level failed: zero step
+                continue
+            dq = sol
+            trace.append(("solved", dq))
+            if k < len(self.levels_) - 1:
+                A = level.least_squares()[0]
+                kept.append(A[np.any(A != 0, axis=1)])  # zero rows (weight 0) constrain nothing
+        report = self.report
+        if dq is not None:
+            self._dq = np.minimum(np.maximum(dq, self._lb), self._ub)
+            report.ok, report.status = True, "solved"
+        else:
+            self.failures += 1
+            self._dq = np.zeros(self.stack.nv)
+            report.ok, report.status = False, "failed at the highest level"
+        report.solve_time = time.perf_counter() - t0
+        return self._dq.copy()
+
+    def levels(self) -> list[LevelReport]:
+        """Per level of the last solve: residual at the returned step, bounds active at the
+        level's own solution, slack (how much it moved the rows of the levels above: zero up
+        to solver tolerance when the hierarchy holds), freedom left to it, status."""
+        systems = [lvl.least_squares() for lvl in self.levels_]
+        out, rank = [], 0
+        for k, (p, (A, b)) in enumerate(zip(self.priorities, systems)):
+            status, x_k = self._trace[k] if k < len(self._trace) else ("skipped", None)
+            slack, active = 0.0, []
+            if x_k is not None:
+                active = active_bounds(x_k, self._lb, self._ub)
+                for j in range(k):
+                    x_j = self._trace[j][1]
+                    if x_j is not None:
+                        slack = max(slack, float(np.max(np.abs(systems[j][0] @ (x_k - x_j)),
+                                                        initial=0.0)))
+            out.append(LevelReport(p, float(np.linalg.norm(A @ self._dq + b)), active, slack,
+                                   self.stack.nv - rank, status))
+            rank = min(self.stack.nv, rank + int(np.linalg.matrix_rank(A)) if len(A) else rank)
+        return out
