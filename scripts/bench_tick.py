@@ -34,23 +34,27 @@ HERE = Path(__file__).resolve().parent
 class WbikTick:
     """A scenario set up in wbik through the Python API, stepped one tick at a time."""
 
-    def __init__(self, scenario_name: str, backend: str = "daqp"):
+    def __init__(self, scenario_name: str, backend: str = "daqp", solver: str = "weighted"):
         sc = self.scenario = ts.SCENARIOS[scenario_name]
         robot = self.robot = wbik.load_robot(sc.robot, locked_joints=list(sc.locked_joints))
         self.q_start = ts.start_configuration(sc, robot.model, robot.postures["default"])
         self.conf = wbik.Configuration(robot, self.q_start)
         w = lambda cost: cost**2  # Pink's cost enters squared; wbik's weight as is  # noqa: E731
-        self.moving = [(wbik.FrameTask(robot, f, w(ts.HAND_COST), w(ts.HAND_COST)), s)
-                       for f, s in sc.moving]
+        # Hierarchical levels: feet and CoM, then the moving frames, then the posture.
+        hand_level = 1 if sc.fixed else 0
+        self.moving = [(wbik.FrameTask(robot, f, w(ts.HAND_COST), w(ts.HAND_COST),
+                                       priority=hand_level), s) for f, s in sc.moving]
         feet = [wbik.FrameTask(robot, f, w(ts.FOOT_COST), w(ts.FOOT_COST)) for f in sc.fixed]
         com = [wbik.ComTask(robot, w(ts.COM_COST))] if sc.com else []
         tasks = [t for t, _ in self.moving] + feet + com + [
-            wbik.PostureTask(robot, w(ts.POSTURE_COST))]
+            wbik.PostureTask(robot, w(ts.POSTURE_COST), priority=hand_level + 1)]
         limits = [wbik.ConfigurationLimit(robot)]
         if sc.velocity_limits:
             limits.append(wbik.VelocityLimit(robot))
         self.tasks = tasks
-        self.solver = wbik.WeightedSolver(wbik.Stack(robot.nv, tasks, limits), backend)
+        solver_class = {"weighted": wbik.WeightedSolver,
+                        "hierarchical": wbik.HierarchicalSolver}[solver]
+        self.solver = solver_class(wbik.Stack(robot.nv, tasks, limits), backend)
         self.reset()
 
     def reset(self) -> None:
@@ -120,6 +124,9 @@ def main() -> None:
     parser.add_argument("--pink-solver", default="daqp")
     parser.add_argument("--no-pink", action="store_true")
     parser.add_argument("--no-placo", action="store_true")
+    parser.add_argument("--hierarchical", action="store_true",
+                        help="also time the hierarchical solver (levels: feet and CoM, "
+                             "moving frames, posture) and its ratio to the weighted one")
     parser.add_argument("--placo-python", default=str(HERE.parents[1] / "placo-venv" / "bin"
                                                       / "python"))
     args = parser.parse_args()
@@ -133,6 +140,8 @@ def main() -> None:
 
     for name in args.scenarios:
         benches = {f"wbik+{b}": WbikTick(name, b) for b in args.backend}
+        if args.hierarchical:
+            benches["wbik-hierarchical"] = WbikTick(name, args.backend[0], "hierarchical")
         if not args.no_pink:
             benches[f"pink+{args.pink_solver}"] = PinkTick(name, args.pink_solver)
         pooled = {k: ([], []) for k in benches}
@@ -169,7 +178,11 @@ def main() -> None:
                                  "err_mean_mm": placo[0]["err_mean_mm"],
                                  "err_max_mm": placo[0]["err_max_mm"]}))
         for key, values in ratios.items():
-            print(f"  ratio {main_key} / {key:<16} {np.median(values):.3f} "
+            if key == "wbik-hierarchical":  # the cost of strict priorities: hier / weighted
+                label, values = f"{key} / {main_key}", [1 / v for v in values]
+            else:
+                label = f"{main_key} / {key}"
+            print(f"  ratio {label:<36} {np.median(values):.3f} "
                   f"(rounds: {', '.join(f'{v:.3f}' for v in values)})")
 
 
