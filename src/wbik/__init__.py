@@ -7,13 +7,17 @@ from .robot import Robot, load_robot
 from .solvers import ClassicalSolver, HierarchicalSolver, WeightedSolver
 from .qp import QP
 from .stack import Stack
-from .tasks import (ComTask, DampingTask, FrameTask, OrientationTask, PositionTask,
-                    PostureTask, Task)
+from .tasks import (AlignmentTask, ComTask, DampingTask, DistanceTask, FrameTask,
+                    JointCouplingTask, JointLimitTask, LookAtTask, OrientationTask,
+                    PositionTask, PostureTask, RelativeAlignmentTask, RelativeFrameTask,
+                    RelativePositionTask, RelativeVectorTask, Task, VectorTask)
 
 __version__ = "0.1.0"
 
 __all__ = ["Robot", "load_robot", "Configuration", "Stack", "QP", "WeightedSolver", "HierarchicalSolver",
            "ClassicalSolver", "Task",
            "FrameTask", "PositionTask", "OrientationTask", "ComTask", "PostureTask",
-           "DampingTask", "ConfigurationLimit", "VelocityLimit", "WbikError",
+           "DampingTask", "VectorTask", "RelativePositionTask", "RelativeVectorTask",
+           "RelativeFrameTask", "AlignmentTask", "RelativeAlignmentTask", "JointLimitTask",
+           "JointCouplingTask", "DistanceTask", "LookAtTask", "ConfigurationLimit", "VelocityLimit", "WbikError",
            "UnknownNameError", "ConfigError"]

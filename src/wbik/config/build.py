@@ -14,8 +14,10 @@ from ..errors import WbikError
 from ..robot import Robot, load_robot
 from ..solvers import ClassicalSolver, HierarchicalSolver, WeightedSolver
 from ..stack import Stack
-from ..tasks import (ComTask, DampingTask, FrameTask, OrientationTask, PositionTask,
-                     PostureTask, Task)
+from ..tasks import (AlignmentTask, ComTask, DampingTask, DistanceTask, FrameTask,
+                     JointCouplingTask, JointLimitTask, LookAtTask, OrientationTask,
+                     PositionTask, PostureTask, RelativeAlignmentTask, RelativeFrameTask,
+                     RelativePositionTask, RelativeVectorTask, Task, VectorTask)
 from ..tasks.frame import as_rotation
 from .load import Source, read_config
 from .schema import StackConfig, Target
@@ -93,21 +95,60 @@ def build_setup(cfg: StackConfig, src: Source) -> Setup:
 
 
 def _make_task(robot: Robot, t) -> Task:
+    """The task a spec describes; the spec's fields map one to one onto the constructor."""
     common = {"gain": t.gain, "priority": t.priority}
     if t.name:
         common["name"] = t.name
-    if t.type == "frame":
+    kind = t.type
+    if kind == "frame":
         return FrameTask(robot, t.frame, t.position_weight, t.orientation_weight, **common)
-    if t.type == "position":
+    if kind == "position":
         return PositionTask(robot, t.frame, t.offset, t.weight, **common)
-    if t.type == "orientation":
+    if kind == "orientation":
         return OrientationTask(robot, t.frame, t.weight, **common)
-    if t.type == "com":
-        return ComTask(robot, t.weight, **common)
-    if t.type == "posture":
+    if kind == "vector":
+        return VectorTask(robot, t.frame, t.vector, t.weight, **common)
+    if kind == "relative_position":
+        return RelativePositionTask(robot, t.frame, t.reference, t.offset, t.reference_offset,
+                                    t.weight, **common)
+    if kind == "relative_vector":
+        return RelativeVectorTask(robot, t.frame, t.reference, t.vector, t.weight, **common)
+    if kind == "relative_frame":
+        return RelativeFrameTask(robot, t.frame, t.reference, t.position_weight,
+                                 t.orientation_weight, **common)
+    if kind == "alignment":
+        return AlignmentTask(robot, t.frame, t.vector, t.reference, t.weight, **common)
+    if kind == "relative_alignment":
+        return RelativeAlignmentTask(robot, t.frame, t.other, t.vector, t.other_vector,
+                                     t.weight, **common)
+    if kind == "com":
+        return ComTask(robot, t.weight, axes=t.axes, **common)
+    if kind == "posture":
         return PostureTask(robot, t.weight, **common)
+    if kind == "joint_limits":
+        return JointLimitTask(robot, t.margin, t.weight, **common)
+    if kind == "joint_coupling":
+        return JointCouplingTask(robot, t.joints, t.offset, t.weight, **common)
+    if kind == "distance":
+        task = DistanceTask(robot, t.frame, t.other, t.offset, t.other_offset, 0.0, t.weight,
+                            **common)
+        task.fixed_distance = t.distance  # None: keep the initial distance
+        return task
+    if kind == "look_at":
+        return LookAtTask(robot, t.frame, t.axis, t.offset, t.weight, **common)
     common.pop("gain")
     return DampingTask(robot, t.weight, **common)
+
+
+# What a target may state, per task class ("rotation" covers quat_wxyz / rotation_vector / rpy).
+_TARGET_KEYS = {
+    FrameTask: {"position", "rotation"}, RelativeFrameTask: {"position", "rotation"},
+    PositionTask: {"position"}, RelativePositionTask: {"position"}, ComTask: {"position"},
+    LookAtTask: {"position"}, OrientationTask: {"rotation"}, VectorTask: {"direction"},
+    RelativeVectorTask: {"direction"}, AlignmentTask: {"value"},
+    RelativeAlignmentTask: {"value"}, DistanceTask: {"value"},
+    PostureTask: {"posture", "joints"},
+}
 
 
 def target_rotation(target: Target) -> np.ndarray | None:
@@ -127,32 +168,36 @@ def target_rotation(target: Target) -> np.ndarray | None:
 def _set_target(robot: Robot, conf: Configuration, task: Task, target: Target | None) -> None:
     """Start from the task's initial value, then apply what the target states."""
     task.set_target_from_configuration(conf)
+    if isinstance(task, DistanceTask) and task.fixed_distance is not None:
+        task.set_target(task.fixed_distance)
     if target is None:
         return
-    allowed = {
-        FrameTask: {"position", "rotation"}, PositionTask: {"position"},
-        OrientationTask: {"rotation"}, ComTask: {"position"}, PostureTask: {"posture", "joints"},
-    }[type(task)]
     rotation = target_rotation(target)
-    stated = {k for k in ("position", "posture", "joints") if getattr(target, k) is not None}
+    stated = {k for k in ("position", "direction", "value", "posture", "joints")
+              if getattr(target, k) is not None}
     if rotation is not None:
         stated.add("rotation")
+    allowed = _TARGET_KEYS.get(type(task), set())
     if stated - allowed:
-        raise WbikError(f"a {type(task).__name__} target takes {', '.join(sorted(allowed))}, "
+        takes = ", ".join(sorted(allowed)) if allowed else "no target"
+        raise WbikError(f"a {type(task).__name__} target takes {takes}, "
                         f"not {', '.join(sorted(stated - allowed))}")
+    position = None if target.position is None else np.array(target.position)
     if isinstance(task, PostureTask):
         q = robot.posture(target.posture) if target.posture else task.target
         task.set_target(robot.set_joints(q, target.joints or {}))
-        return
-    position = None if target.position is None else np.array(target.position)
-    if isinstance(task, FrameTask):
+    elif isinstance(task, (FrameTask, RelativeFrameTask)):
         pose = task.target
         if position is not None:
             pose.translation = pose.translation + position if target.relative else position
         if rotation is not None:  # relative: about the frame's own axes
             pose.rotation = pose.rotation @ rotation if target.relative else rotation
         task.set_target(pose)
-    elif isinstance(task, OrientationTask) and rotation is not None:
+    elif rotation is not None:  # orientation
         task.set_target(task.target @ rotation if target.relative else rotation)
     elif position is not None:
         task.set_target(task.target + position if target.relative else position)
+    elif target.direction is not None:
+        task.set_target(target.direction)
+    elif target.value is not None:
+        task.set_target(task.target + target.value if target.relative else target.value)

@@ -39,6 +39,8 @@ class Target(Strict):
     quat_wxyz: Quaternion | None = None
     rotation_vector: Vector3 | None = None  # rad, axis * angle
     rpy: Vector3 | None = None  # rad, roll-pitch-yaw convenience (converted at once)
+    direction: Vector3 | None = None  # vector tasks: a direction (normalised)
+    value: Finite | None = None  # alignment: the cosine (1 aligned); distance: metres
     posture: str | None = None  # posture task: a named posture of the robot
     joints: dict[str, Finite] | None = None  # posture task: joint values over the posture
 
@@ -75,7 +77,95 @@ class OrientationTaskSpec(TaskBase):
 class ComTaskSpec(TaskBase):
     type: Literal["com"]
     weight: Weight = 1.0
+    axes: Annotated[str, Field(pattern=r"^[xyz]{1,3}$")] = "xyz"  # e.g. "xy"
     target: Target = Target()
+
+
+class VectorTaskSpec(TaskBase):
+    type: Literal["vector"]
+    frame: str
+    vector: Vector3 = [0.0, 0.0, 1.0]  # in the frame's axes
+    weight: Weight = 1.0
+    target: Target = Target()
+
+
+class RelativePositionTaskSpec(TaskBase):
+    type: Literal["relative_position"]
+    frame: str
+    reference: str
+    offset: Vector3 = [0.0, 0.0, 0.0]  # m, in frame's axes
+    reference_offset: Vector3 = [0.0, 0.0, 0.0]  # m, in reference's axes
+    weight: Weight = 1.0
+    target: Target = Target()
+
+
+class RelativeVectorTaskSpec(TaskBase):
+    type: Literal["relative_vector"]
+    frame: str
+    reference: str
+    vector: Vector3 = [0.0, 0.0, 1.0]
+    weight: Weight = 1.0
+    target: Target = Target()
+
+
+class RelativeFrameTaskSpec(TaskBase):
+    type: Literal["relative_frame"]
+    frame: str
+    reference: str
+    position_weight: Weight = 1.0
+    orientation_weight: Weight = 1.0
+    target: Target = Target()
+
+
+class AlignmentTaskSpec(TaskBase):
+    type: Literal["alignment"]
+    frame: str
+    vector: Vector3 = [0.0, 0.0, 1.0]  # in the frame's axes
+    reference: Vector3 = [0.0, 0.0, 1.0]  # world direction
+    weight: Weight = 1.0
+    target: Target = Target(value=1.0)
+
+
+class RelativeAlignmentTaskSpec(TaskBase):
+    type: Literal["relative_alignment"]
+    frame: str
+    other: str
+    vector: Vector3 = [0.0, 0.0, 1.0]
+    other_vector: Vector3 = [0.0, 0.0, 1.0]
+    weight: Weight = 1.0
+    target: Target = Target(value=1.0)
+
+
+class JointLimitTaskSpec(TaskBase):
+    type: Literal["joint_limits"]
+    margin: PositiveFloat = 0.1  # rad or m
+    weight: Weight = 1.0
+
+
+class JointCouplingTaskSpec(TaskBase):
+    type: Literal["joint_coupling"]
+    joints: dict[str, Finite]  # joint -> coefficient c_i in sum c_i q_i = offset
+    offset: Finite = 0.0
+    weight: Weight = 1.0
+
+
+class DistanceTaskSpec(TaskBase):
+    type: Literal["distance"]
+    frame: str
+    other: str
+    offset: Vector3 = [0.0, 0.0, 0.0]
+    other_offset: Vector3 = [0.0, 0.0, 0.0]
+    distance: NonNegative | None = None  # m; default: the initial distance
+    weight: Weight = 1.0
+
+
+class LookAtTaskSpec(TaskBase):
+    type: Literal["look_at"]
+    frame: str
+    axis: Vector3 = [1.0, 0.0, 0.0]  # the line of sight, in the frame's axes
+    offset: Vector3 = [0.0, 0.0, 0.0]  # the eye, in the frame's axes
+    weight: Weight = 1.0
+    target: Target  # position: the world point to look at
 
 
 class PostureTaskSpec(TaskBase):
@@ -89,12 +179,13 @@ class DampingTaskSpec(TaskBase):
     weight: Weight = 1e-6
 
 
-TaskSpec = Annotated[
-    Union[FrameTaskSpec, PositionTaskSpec, OrientationTaskSpec, ComTaskSpec, PostureTaskSpec,
-          DampingTaskSpec],
-    Field(discriminator="type"),
-]
-TASK_TYPES = ("frame", "position", "orientation", "com", "posture", "damping")
+TASK_SPECS = (FrameTaskSpec, PositionTaskSpec, OrientationTaskSpec, VectorTaskSpec,
+              RelativePositionTaskSpec, RelativeVectorTaskSpec, RelativeFrameTaskSpec,
+              AlignmentTaskSpec, RelativeAlignmentTaskSpec, ComTaskSpec, PostureTaskSpec,
+              DampingTaskSpec, JointLimitTaskSpec, JointCouplingTaskSpec, DistanceTaskSpec,
+              LookAtTaskSpec)
+TaskSpec = Annotated[Union[TASK_SPECS], Field(discriminator="type")]
+TASK_TYPES = tuple(spec.model_fields["type"].annotation.__args__[0] for spec in TASK_SPECS)
 
 
 class JointLimitsSpec(Strict):

@@ -25,6 +25,21 @@ def as_weight(value, dim: int, what: str = "weight") -> np.ndarray:
     return w
 
 
+def as_vector3(value, what: str) -> np.ndarray:
+    v = np.array(value, dtype=float).reshape(-1)
+    if v.size != 3 or not np.all(np.isfinite(v)):
+        raise WbikError(f"{what} must be 3 finite numbers, got {np.asarray(value).tolist()}")
+    return v
+
+
+def as_unit(value, what: str) -> np.ndarray:
+    v = as_vector3(value, what)
+    n = np.linalg.norm(v)
+    if n < 1e-9:
+        raise WbikError(f"{what} must not be the zero vector")
+    return v / n
+
+
 class Task:
     """Base class. Subclasses set ``dim`` and implement ``compute(conf, e, J)``.
 

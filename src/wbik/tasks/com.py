@@ -4,21 +4,28 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import WbikError
 from ..robot import Robot
-from .base import Task
-from .position import as_vector3
+from .base import Task, as_vector3
+
+
+_AXES = {"x": 0, "y": 1, "z": 2}
 
 
 class ComTask(Task):
     """Drive the CoM c(q) = sum_i m_i p_i / M to a world target c*.
 
     Residual e = c - c* in world axes (m); Jacobian the CoM Jacobian, world axes.
+    ``axes`` restricts it, e.g. "xy" for the CoM over the support only (then the target's
+    other coordinates are ignored).
     """
 
-    dim = 3
-
     def __init__(self, robot: Robot, weight=1.0, gain: float = 1.0, priority: int = 0,
-                 name: str = "com"):
+                 name: str = "com", axes: str = "xyz"):
+        if not axes or any(a not in _AXES for a in axes) or len(set(axes)) != len(axes):
+            raise WbikError(f"CoM axes must be letters of 'xyz', each once; got {axes!r}")
+        self.axes = [_AXES[a] for a in axes]
+        self.dim = len(self.axes)
         super().__init__(name, weight, gain, priority)
         self.target = np.zeros(3)
 
@@ -29,5 +36,5 @@ class ComTask(Task):
         self.target = conf.com().copy()
 
     def compute(self, conf, e, J):
-        e[:] = conf.com() - self.target
-        J[:] = conf.com_jacobian()
+        e[:] = (conf.com() - self.target)[self.axes]
+        J[:] = conf.com_jacobian()[self.axes]

@@ -3,19 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
-import pinocchio as pin
 
-from ..configuration import WORLD_ALIGNED
-from ..errors import WbikError
 from ..robot import Robot
-from .base import Task
-
-
-def as_vector3(value, what: str) -> np.ndarray:
-    v = np.array(value, dtype=float).reshape(-1)
-    if v.size != 3 or not np.all(np.isfinite(v)):
-        raise WbikError(f"{what} must be 3 finite numbers, got {np.asarray(value).tolist()}")
-    return v
+from .base import Task, as_vector3
+from .kinematics import point
 
 
 class PositionTask(Task):
@@ -46,8 +37,6 @@ class PositionTask(Task):
         self.target = self.point(conf).copy()
 
     def compute(self, conf, e, J):
-        pose = conf.frame_pose(self.frame_id)
-        lever = pose.rotation @ self.offset
-        e[:] = pose.translation + lever - self.target
-        Jf = conf.frame_jacobian(self.frame_id, WORLD_ALIGNED)
-        J[:] = Jf[:3] - pin.skew(lever) @ Jf[3:]
+        p, Jp, _ = point(conf, self.frame_id, self.offset)
+        e[:] = p - self.target
+        J[:] = Jp
