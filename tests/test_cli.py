@@ -95,3 +95,14 @@ def test_readme_python_example_runs():
     assert res.returncode == 0, res.stderr
     errors = eval(res.stdout.strip().splitlines()[-1])  # the printed dict of floats
     assert errors["position_error"] < 0.01
+
+
+def test_ik_command_prints_joints_and_exit_codes():
+    res = wbik("ik", "panda", "--frame", "panda_hand", "--position", "0.5", "0.1", "0.4",
+               "--quat-wxyz", "0", "1", "0", "0", "--time-budget", "50")
+    assert res.returncode == 0, res.stderr
+    assert "panda_joint4" in res.stdout and "converged" in res.stdout
+    res = wbik("ik", "ur5", "--frame", "tool0", "--position", "3", "0", "0", "--json")
+    assert res.returncode == 3 and json.loads(res.stdout)["status"] == "not converged"
+    res = wbik("ik", "ur5", "--frame", "tol0", "--position", "0.3", "0", "0.3")
+    assert res.returncode == 2 and "tool0" in res.stderr

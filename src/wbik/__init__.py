@@ -3,6 +3,7 @@
 from .configuration import Configuration
 from .constraints import ConfigurationLimit, VelocityLimit
 from .errors import ConfigError, UnknownNameError, WbikError
+from .ik import IKResult, IKSolver, solve_ik
 from .robot import Robot, load_robot
 from .solvers import ClassicalSolver, HierarchicalSolver, WeightedSolver
 from .qp import QP
@@ -14,7 +15,7 @@ from .tasks import (AlignmentTask, ComTask, DampingTask, DistanceTask, FrameTask
 
 __version__ = "0.1.0"
 
-__all__ = ["Robot", "load_robot", "Configuration", "Stack", "QP", "WeightedSolver", "HierarchicalSolver",
+__all__ = ["Robot", "load_robot", "solve_ik", "IKSolver", "IKResult", "Configuration", "Stack", "QP", "WeightedSolver", "HierarchicalSolver",
            "ClassicalSolver", "Task",
            "FrameTask", "PositionTask", "OrientationTask", "ComTask", "PostureTask",
            "DampingTask", "VectorTask", "RelativePositionTask", "RelativeVectorTask",

@@ -128,5 +128,51 @@ def frames(robot):
     click.echo("postures: " + ", ".join(r.postures) + f" (default: {r.default_posture})")
 
 
+@main.command()
+@click.argument("robot")
+@click.option("--frame", required=True, help="Frame (or registry role) to place.")
+@click.option("--position", nargs=3, type=float, required=True, metavar="X Y Z",
+              help="Target position in the world frame (m).")
+@click.option("--quat-wxyz", nargs=4, type=float, metavar="W X Y Z",
+              help="Target orientation as a quaternion, w first. Without it only the "
+                   "position is solved for.")
+@click.option("--locked-joint", "locked", multiple=True, metavar="NAME",
+              help="Lock a joint (or a glob such as 'hand_*') at the default posture; "
+                   "repeatable.")
+@click.option("--time-budget", type=click.FloatRange(min=0, min_open=True), default=5.0,
+              show_default=True, help="Time budget in milliseconds, restarts included.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the restarts.")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
+@_user_errors
+def ik(robot, frame, position, quat_wxyz, locked, time_budget, seed, as_json):
+    """Solve inverse kinematics for one frame and print the joint values by name.
+
+    Exit code 0 when converged, 3 when not (the best configuration found is still printed,
+    with its residual), 2 on bad input.
+    """
+    import numpy as np
+
+    from .ik import solve_ik
+    from .robot import load_robot
+
+    r = load_robot(robot, locked_joints=list(locked) or None)
+    goal = (np.array(position), np.array(quat_wxyz)) if quat_wxyz else np.array(position)
+    result = solve_ik(r, {frame: goal}, time_budget=time_budget * 1e-3, seed=seed)
+    joints = result.joint_values(r)
+    if as_json:
+        click.echo(json.dumps({"robot": r.name, "frame": frame, "status": result.status,
+                               "residuals": result.residuals, "iterations": result.iterations,
+                               "restarts": result.restarts, "time_ms": result.time * 1e3,
+                               "joints": joints, "q": result.q.tolist()}, indent=2))
+    else:
+        for name, values in joints.items():
+            click.echo(f"{name:<32} " + " ".join(f"{v:+.6f}" for v in values))
+        res = result.residuals[next(iter(result.residuals))]
+        detail = ", ".join(f"{k} {v:.2e}" for k, v in res.items())
+        click.echo(f"{result.status} in {result.time * 1e3:.2f} ms ({result.iterations} "
+                   f"iterations, {result.restarts} restarts); {detail}")
+    sys.exit(0 if result.converged else 3)
+
+
 if __name__ == "__main__":
     main()

@@ -125,6 +125,19 @@ class Robot:
             q[self.model.idx_qs[j]] = float(value)
         return q
 
+    def random_configuration(self, rng: np.random.Generator,
+                             base: np.ndarray | None = None) -> np.ndarray:
+        """Limited joints uniform inside their limits, continuous joints at a uniform angle;
+        every other coordinate (a floating base, say) taken from ``base`` (default q0)."""
+        q = self.q0 if base is None else np.array(base, dtype=float)
+        q[self.limited_q] = rng.uniform(self.lower, self.upper)
+        m = self.model
+        for j in range(1, m.njoints):
+            if m.nqs[j] == 2 and m.nvs[j] == 1:  # continuous: (cos, sin)
+                angle = rng.uniform(-np.pi, np.pi)
+                q[m.idx_qs[j]:m.idx_qs[j] + 2] = np.cos(angle), np.sin(angle)
+        return q
+
     def limit_violation(self, q: np.ndarray) -> float:
         """How far (rad or m) q is past any position limit; 0 inside them."""
         if not len(self.limited_q):

@@ -1,0 +1,267 @@
+"""Converged inverse kinematics: find q that achieves a set of targets to a tolerance.
+
+The seeds' Gauss-Newton iteration on the sum of the targets' squared residuals, damped as
+Levenberg-Marquardt with a damping that follows the residual (lambda = cost + w_bar, large
+far from the goal, vanishing at it), each step a small QP so the joint limits hold exactly.
+Random restarts inside the limits, within a time budget, escape local minima and limits.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from .configuration import Configuration
+from .errors import WbikError
+from .qp import INF
+from .robot import Robot, as_index
+from .solvers.backends import DaqpBackend
+from .tasks import FrameTask, OrientationTask, PositionTask, RelativeFrameTask, Task
+from .tasks.frame import as_pose
+
+
+@dataclass
+class IKResult:
+    """q (best found) and how it was found. ``residuals`` per task: its ``errors()``."""
+
+    q: np.ndarray
+    converged: bool
+    residuals: dict[str, dict[str, float]] = field(default_factory=dict)
+    iterations: int = 0
+    restarts: int = 0
+    time: float = 0.0  # s
+
+    @property
+    def status(self) -> str:
+        return "converged" if self.converged else "not converged"
+
+    def joint_values(self, robot: Robot) -> dict[str, list[float]]:
+        m = robot.model
+        return {m.names[j]: self.q[m.idx_qs[j]:m.idx_qs[j] + m.nqs[j]].tolist()
+                for j in range(1, m.njoints)}
+
+
+def make_targets(robot: Robot, targets) -> list[Task]:
+    """Tasks from a Task, a list of them, or {frame: pose | position} (world frame)."""
+    if isinstance(targets, Task):
+        return [targets]
+    if isinstance(targets, dict):
+        tasks = []
+        for frame, goal in targets.items():
+            if isinstance(goal, (pin.SE3, tuple)) or np.shape(goal) == (4, 4):
+                task = FrameTask(robot, frame)
+                task.set_target(as_pose(goal))
+            else:
+                task = PositionTask(robot, frame)
+                task.set_target(goal)
+            tasks.append(task)
+        return tasks
+    tasks = list(targets)
+    if not tasks or not all(isinstance(t, Task) for t in tasks):
+        raise WbikError("IK targets are a Task, a list of Tasks or {frame: pose or position}")
+    return tasks
+
+
+def _blocks(tasks, position_tolerance, orientation_tolerance, tolerance):
+    """(rows, tolerance) pairs: the convergence test on the stacked residual."""
+    out, start = [], 0
+    for t in tasks:
+        if isinstance(t, (FrameTask, RelativeFrameTask)):
+            out += [(slice(start, start + 3), position_tolerance),
+                    (slice(start + 3, start + 6), orientation_tolerance)]
+        elif isinstance(t, PositionTask):
+            out.append((slice(start, start + 3), position_tolerance))
+        elif isinstance(t, OrientationTask):
+            out.append((slice(start, start + 3), orientation_tolerance))
+        else:
+            out.append((slice(start, start + t.dim), tolerance))
+        start += t.dim
+    return out
+
+
+def _exactly_converged(tasks, conf, position_tolerance, orientation_tolerance) -> bool:
+    """The log6 residual's linear part is not the position error far from the goal; check
+    the real errors before declaring success."""
+    for t in tasks:
+        if isinstance(t, (FrameTask, RelativeFrameTask)):
+            e = t.errors(conf)
+            if e["position_error"] > position_tolerance or \
+                    e["orientation_error"] > orientation_tolerance:
+                return False
+    return True
+
+
+class _Residual:
+    """The stacked residual of the targets, weighted, and its Jacobian at one q (a buffer)."""
+
+    def __init__(self, tasks, nv, sqrt_w):
+        m = sum(t.dim for t in tasks)
+        self.e, self.J, self.b = np.zeros(m), np.zeros((m, nv)), np.zeros(m)
+        self.views, start = [], 0
+        for t in tasks:
+            self.views.append((t, self.e[start:start + t.dim], self.J[start:start + t.dim]))
+            start += t.dim
+        self.sqrt_w = sqrt_w
+        self.cost = np.inf
+
+    def evaluate(self, conf, q):
+        conf.q = q  # trusted: the solver keeps q finite and of the right size
+        conf.update()
+        for task, e, J in self.views:
+            task.compute(conf, e, J)
+        np.multiply(self.sqrt_w, self.e, out=self.b)
+        self.cost = float(self.b @ self.b)
+        return self
+
+
+# Levenberg-Marquardt damping schedule (units of the weighted Hessian: a weight 1 per m^2 or
+# rad^2 of residual), and the restart rule: a start is abandoned when STALL_STEPS accepted
+# steps did not reduce the cost STALL_RATIO-fold.
+MU_START, MU_MIN, MU_MAX = 1e-2, 1e-9, 1e3
+MU_DECREASE, MU_INCREASE = 1 / 3, 4.0
+STALL_STEPS, STALL_RATIO = 6, 0.1
+
+
+class IKSolver:
+    """Converged IK for a fixed set of target tasks; set their targets, then ``solve``.
+
+    Everything is allocated once, so solving many targets costs only the iterations.
+    Restarts draw from one random stream seeded at construction.
+    """
+
+    def __init__(self, robot: Robot, tasks: list[Task], *, position_tolerance: float = 1e-6,
+                 orientation_tolerance: float = 1e-5, tolerance: float = 1e-6,
+                 time_budget: float = 0.005, max_restarts: int | None = None, seed: int = 0,
+                 limits: bool = True):
+        for t in tasks:
+            if t.selection is not None:
+                raise WbikError(f"task {t.name!r} ({type(t).__name__}) cannot be an IK target")
+        if not all(tol > 0 for tol in (position_tolerance, orientation_tolerance, tolerance)):
+            raise WbikError("IK tolerances must be > 0")
+        if not time_budget > 0:
+            raise WbikError(f"time_budget must be > 0 s, got {time_budget}")
+        self.robot, self.tasks = robot, list(tasks)
+        self.tolerances = (position_tolerance, orientation_tolerance)
+        self.time_budget, self.max_restarts = time_budget, max_restarts
+        self.rng = np.random.default_rng(seed)
+        self.conf = Configuration(robot)
+        nv = robot.nv
+        self.sqrt_w = np.concatenate([np.sqrt(t.weight) for t in tasks])
+        self._sqrt_w_col = self.sqrt_w[:, None]
+        self._buffers = (_Residual(tasks, nv, self.sqrt_w), _Residual(tasks, nv, self.sqrt_w))
+        blocks = _blocks(tasks, position_tolerance, orientation_tolerance, tolerance)
+        self._block_starts = np.array([r.start for r, _ in blocks])
+        self._block_tol2 = np.array([tol for _, tol in blocks]) ** 2
+        # Joints whose range spans a full turn wrap around (the same pose, and no limit to
+        # get stuck on); the others bound each step's QP.
+        qi, vi = robot.limited_q, robot.limited_v
+        turn = (robot.upper - robot.lower) >= 2 * np.pi - 1e-9
+        if not limits:
+            turn = np.zeros(len(qi), dtype=bool)
+            qi, vi = qi[:0], vi[:0]
+        self._wrap_q, self._wrap_lower = as_index(qi[turn]), robot.lower[turn]
+        self._box_q, self._box_v = as_index(qi[~turn]), as_index(vi[~turn])
+        self._box_lower, self._box_upper = robot.lower[~turn], robot.upper[~turn]
+        self._has_box, self._has_wrap = bool(np.sum(~turn)), bool(np.sum(turn))
+        self._lo, self._hi = np.full(nv, -INF), np.full(nv, INF)
+        self._A = np.zeros((len(self.sqrt_w), nv))
+        self._H = np.zeros((nv, nv))
+        self._H_diagonal = self._H.reshape(-1)[:: nv + 1]
+        self._g = np.zeros(nv)
+        self._qp = DaqpBackend()
+        self._vector_space = robot.model.nq == nv
+
+    def _step(self, q, current, mu):
+        """The damped Gauss-Newton step (J^T W J + mu I) dq = -J^T W e inside the box."""
+        np.multiply(self._sqrt_w_col, current.J, out=self._A)
+        np.matmul(self._A.T, self._A, out=self._H)
+        self._H_diagonal += mu
+        np.matmul(self._A.T, current.b, out=self._g)
+        if not self._has_box:
+            return -np.linalg.solve(self._H, self._g)
+        self._lo[self._box_v] = self._box_lower - q[self._box_q]
+        self._hi[self._box_v] = self._box_upper - q[self._box_q]
+        return self._qp.solve(self._H, self._g, self._lo, self._hi)
+
+    def _advance(self, q, dq):
+        q_new = q + dq if self._vector_space else pin.integrate(self.robot.model, q, dq)
+        if self._has_wrap:
+            q_new[self._wrap_q] = self._wrap_lower + np.mod(q_new[self._wrap_q]
+                                                            - self._wrap_lower, 2 * np.pi)
+        if self._has_box:  # round-off only: dq already respects the box
+            q_new[self._box_q] = np.minimum(np.maximum(q_new[self._box_q], self._box_lower),
+                                            self._box_upper)
+        return q_new
+
+    def solve(self, q_init: np.ndarray | None = None) -> IKResult:
+        """From q_init (default: the robot's default posture), then random restarts."""
+        robot, conf, tasks = self.robot, self.conf, self.tasks
+        q_start = robot.q0 if q_init is None else conf._checked(q_init)
+        current, trial = self._buffers
+        clock = time.perf_counter
+        t0 = clock()
+        deadline = t0 + self.time_budget
+        best_q, best_cost = q_start.copy(), np.inf
+        iterations = restarts = 0
+        q = q_start
+        while True:
+            current.evaluate(conf, q)
+            mu, history = MU_START, [current.cost]
+            while True:
+                iterations += 1
+                if current.cost < best_cost:
+                    best_q, best_cost = q, current.cost
+                e = current.e
+                if (np.add.reduceat(e * e, self._block_starts) <= self._block_tol2).all():
+                    conf.q = q  # conf may hold the last (rejected) trial
+                    conf.update()
+                    if _exactly_converged(tasks, conf, *self.tolerances):
+                        return _result(tasks, conf, q, True, iterations, restarts, t0)
+                if clock() > deadline:
+                    break
+                dq = self._step(q, current, mu)
+                if dq is None:
+                    break
+                q_new = self._advance(q, dq)
+                trial.evaluate(conf, q_new)
+                if trial.cost < current.cost:  # accept, trust the linear model more
+                    q, current, trial = q_new, trial, current
+                    mu = max(mu * MU_DECREASE, MU_MIN)
+                    history.append(current.cost)
+                    if len(history) > STALL_STEPS and \
+                            current.cost > STALL_RATIO * history[-1 - STALL_STEPS]:
+                        break  # crawling (a local minimum, a limit): a new start is cheaper
+                else:  # reject, damp more
+                    mu *= MU_INCREASE
+                    if mu > MU_MAX:
+                        break
+            if clock() > deadline or (self.max_restarts is not None
+                                      and restarts >= self.max_restarts):
+                break
+            restarts += 1
+            q = robot.random_configuration(self.rng, base=q_start)
+        conf.q = best_q
+        conf.update()
+        return _result(tasks, conf, best_q, False, iterations, restarts, t0)
+
+
+def solve_ik(robot: Robot, targets, q_init: np.ndarray | None = None, **options) -> IKResult:
+    """Solve for q achieving every target: a Task, a list of Tasks, or {frame: pose or
+    position} (world frame; a pose is an SE3, a 4x4 matrix or (position, quat_wxyz)).
+
+    q_init: the start (default: the robot's default posture); restarts draw the joints at
+    random inside their limits and keep the floating base of q_init. Options (IKSolver):
+    position_tolerance (m, 1e-6), orientation_tolerance (rad, 1e-5), tolerance (other tasks'
+    units, 1e-6), time_budget (s, 0.005), max_restarts (None: until the budget), seed,
+    limits (True). Never raises for an unreachable target: the result says "not converged"
+    and carries the best residual found.
+    """
+    return IKSolver(robot, make_targets(robot, targets), **options).solve(q_init)
+
+
+def _result(tasks, conf, q, converged, iterations, restarts, t0) -> IKResult:
+    return IKResult(q.copy(), converged, {t.name: t.errors(conf) for t in tasks}, iterations,
+                    restarts, time.perf_counter() - t0)

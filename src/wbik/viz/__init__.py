@@ -1,0 +1,16 @@
+"""Meshcat visualisation of wbik runs, served on 127.0.0.1 only.
+
+- ``Viewer(robot)``: a live viewer (``url``, ``display``, ``show_target``, ``show_obstacle``,
+  ``animate``, ``close``).
+- ``record_html(robot, qs, dt, path)``: one self-contained HTML replay with animation controls.
+- ``live(robot, qs, dt, targets)`` and ``targets_of(tasks)``: what ``wbik run --viz`` uses.
+"""
+
+from .live import live, targets_of
+from .process import ViewerError
+from .record import record_html, sample
+from .scene import Shape, as_shape
+from .viewer import Viewer
+
+__all__ = ["Viewer", "ViewerError", "Shape", "as_shape", "record_html", "sample", "live",
+           "targets_of"]

@@ -1,0 +1,227 @@
+"""The live viewer: a loopback Meshcat server, Pinocchio's MeshcatVisualizer, targets, obstacles."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import time
+import webbrowser
+from collections.abc import Sequence
+
+import meshcat
+import numpy as np
+import zmq
+from pinocchio.visualize import MeshcatVisualizer
+
+from ..robot import Robot
+from . import scene
+from .process import ServerProcess, ViewerError
+
+DEFAULT_FPS = 30.0
+REQUEST_TIMEOUT_MS = 20_000  # a reply slower than this means the server is gone
+
+
+class Viewer:
+    """A Meshcat viewer of ``robot`` served on 127.0.0.1 only.
+
+    >>> with Viewer(robot) as viewer:
+    ...     print(viewer.url)
+    ...     viewer.display(q)
+
+    ``show_collision`` draws the collision geometry too (translucent orange over the visuals).
+    ``close()`` (or leaving the ``with`` block, or the interpreter exiting) stops the server
+    process and waits for it.
+    """
+
+    def __init__(self, robot: Robot, open: bool = False, show_collision: bool = False,
+                 host: str = "127.0.0.1", camera: str | None = "auto"):
+        self.robot = robot
+        self.show_collision = bool(show_collision and robot.collision_model is not None)
+        self._closed = False
+        self._server = ServerProcess(host)
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL itself
+                self.vis = meshcat.Visualizer(zmq_url=self._server.zmq_url)
+            self._guard_socket()
+            self.pin_viz = MeshcatVisualizer(robot.model, robot.collision_model,
+                                             robot.visual_model)
+            self.pin_viz.initViewer(viewer=self.vis)
+            self.pin_viz.loadViewerModel(rootNodeName=scene.ROOT,
+                                         collision_color=list(scene.COLLISION_RGBA))
+            self.pin_viz.displayCollisions(self.show_collision)
+            self.q = robot.q0
+            self.set_background()
+            if camera == "auto":
+                self.frame(self.q)
+            self.display(self.q)
+            if open:
+                webbrowser.open(self.url, new=2)
+        except BaseException:
+            self.close()
+            raise
+
+    def _guard_socket(self) -> None:
+        sock = self.vis.window.zmq_socket
+        sock.setsockopt(zmq.RCVTIMEO, REQUEST_TIMEOUT_MS)
+        sock.setsockopt(zmq.SNDTIMEO, REQUEST_TIMEOUT_MS)
+        sock.setsockopt(zmq.LINGER, 0)
+
+    # ---- state ------------------------------------------------------------------------------
+    @property
+    def url(self) -> str:
+        """The page to open in a browser (http://127.0.0.1:PORT/static/)."""
+        return self._server.web_url
+
+    @property
+    def server_pid(self) -> int:
+        return self._server.pid
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def _check(self) -> None:
+        if self._closed:
+            raise ViewerError("the viewer is closed")
+        if not self._server.running():
+            raise ViewerError("the Meshcat server process has exited")
+
+    def _request(self, fn, *args):
+        self._check()
+        try:
+            return fn(*args)
+        except zmq.Again:
+            raise ViewerError("the Meshcat server stopped answering") from None
+
+    def clients(self) -> int:
+        """How many browser pages are connected right now."""
+        def ask():
+            sock = self.vis.window.zmq_socket
+            sock.send(b"clients")
+            return int(sock.recv())
+        return self._request(ask)
+
+    def wait_for_browser(self, timeout: float | None = None, poll: float = 0.1) -> bool:
+        """Block until a browser page is connected (True) or ``timeout`` s have passed."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while self.clients() == 0:
+            if deadline is not None and time.monotonic() >= deadline:
+                return False
+            time.sleep(poll)
+        return True
+
+    # ---- drawing ----------------------------------------------------------------------------
+    def display(self, q: np.ndarray) -> None:
+        """Place the robot at configuration q (one message per geometry object)."""
+        q = np.asarray(q, dtype=float)
+        self._request(self.pin_viz.display, q)
+        self.q = q
+
+    def show_target(self, name: str, target, size: float = 0.1,
+                    color=scene.TARGET_COLOR) -> None:
+        """Draw a task target: a pose (SE3, 4x4, (position, quat_wxyz)) as a frame triad of
+        ``size`` m, a 3-vector as a sphere. Calling again with the same name moves it."""
+        self._request(scene.draw_target, self.vis[scene.TARGETS][scene.node_name(name)],
+                      target, size, color)
+
+    def show_obstacle(self, name: str, shape, pose=None) -> None:
+        """Draw an obstacle: ``shape`` a wbik.viz.Shape or a dict (see ``as_shape``), ``pose``
+        an SE3, 4x4, (position, quat_wxyz), 3-vector or None (world origin)."""
+        shape = scene.as_shape(shape)
+        node = self.vis[scene.OBSTACLES][scene.node_name(name)]
+
+        def draw():
+            scene.draw_shape(node, shape)
+            node.set_transform(scene.as_matrix(pose))
+        self._request(draw)
+
+    def remove(self, name: str) -> None:
+        """Remove a target or obstacle drawn under ``name``."""
+        node = scene.node_name(name)
+        self._request(lambda: (self.vis[scene.TARGETS][node].delete(),
+                               self.vis[scene.OBSTACLES][node].delete()))
+
+    def set_camera(self, target: Sequence[float], eye: Sequence[float]) -> None:
+        """Look from ``eye`` at ``target`` (world coordinates, metres)."""
+        self._request(scene.set_camera, self.vis, target, eye)
+
+    def frame(self, q=None, direction=scene.VIEW_DIRECTION, extra_points=()) -> None:
+        """Aim the camera so the robot at q (default: as displayed; or a list of
+        configurations, all of them) and ``extra_points`` fill the view."""
+        q = self.q if q is None else q
+        geom = self.robot.visual_model if self.robot.visual_model is not None \
+            else self.robot.collision_model
+        lo, hi = scene.bounds(self.robot.model, geom, q, extra_points)
+        self.set_camera(*scene.camera_for(lo, hi, direction))
+
+    def show_grid(self, visible: bool = True) -> None:
+        """Show or hide Meshcat's floor grid (headless SwiftShader draws only the far half of
+        its lines, so screenshots look better without it)."""
+        self._request(self.vis["/Grid"].set_property, "visible", bool(visible))
+
+    def set_background(self, top=(0.98, 0.98, 0.99), bottom=(0.70, 0.73, 0.78)) -> None:
+        """The page's background gradient, RGB colours in 0..1 (Meshcat scales them by 255
+        when they come as a command)."""
+        self._request(lambda: (self.vis["/Background"].set_property("top_color", [float(c) for c in top]),
+                               self.vis["/Background"].set_property(
+                                   "bottom_color", [float(c) for c in bottom])))
+
+    def static_html(self) -> str:
+        """The current scene as one self-contained HTML page."""
+        return self._request(self.vis.static_html)
+
+    # ---- playback ---------------------------------------------------------------------------
+    def animate(self, qs: Sequence[np.ndarray], dt: float, speed: float = 1.0,
+                fps: float = DEFAULT_FPS) -> int:
+        """Play the configurations qs (one per ``dt`` s) in real time divided by ``speed``.
+
+        At most ``fps`` displays per second: at each display the configuration due at that
+        wall-clock time is shown (ticks in between are skipped, a slow display drops frames
+        rather than slowing the replay); the last configuration is always shown. Returns the
+        number of displays.
+        """
+        if not len(qs):
+            return 0
+        if dt <= 0 or speed <= 0 or fps <= 0:
+            raise ValueError("dt, speed and fps must be positive")
+        last = len(qs) - 1
+        period = 1.0 / fps
+        start = time.perf_counter()
+        shown = 0
+        while True:
+            now = time.perf_counter()
+            i = min(last, int((now - start) * speed / dt + 1e-9))
+            self.display(qs[i])
+            shown += 1
+            if i == last:
+                return shown
+            next_at = start + shown * period
+            delay = next_at - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+
+    # ---- lifetime ---------------------------------------------------------------------------
+    def close(self) -> None:
+        """Stop the server process and wait for it; safe to call more than once."""
+        if self._closed:
+            return
+        self._closed = True
+        vis = getattr(self, "vis", None)
+        if vis is not None:
+            with contextlib.suppress(Exception):
+                vis.window.zmq_socket.close(linger=0)
+        self._server.stop()
+
+    def __enter__(self) -> Viewer:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __del__(self):
+        with contextlib.suppress(Exception):
+            self.close()
+
+    def __repr__(self) -> str:
+        state = "closed" if self._closed else self.url
+        return f"<wbik.viz.Viewer {self.robot.name} {state}>"
