@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import click
+import numpy as np
 
 from .errors import WbikError
 
@@ -44,20 +45,75 @@ def main():
               help="Override the config's duration (s).")
 @click.option("--dt", type=click.FloatRange(min=0, min_open=True),
               help="Override the config's time step (s).")
+@click.option("--out", "out_path", type=click.Path(dir_okay=False),
+              help="Write the trajectory (time, q by joint name, task errors) to a .csv or "
+                   ".npz file.")
+@click.option("--retime", is_flag=True,
+              help="Time-parametrise the trajectory written by --out (TOPP-RA) under the "
+                   "URDF velocity limits and --max-acceleration, so a robot can execute it.")
+@click.option("--max-acceleration", type=click.FloatRange(min=0, min_open=True), default=5.0,
+              show_default=True, help="Joint acceleration limit for --retime (rad/s^2, m/s^2).")
+@click.option("--plot", "plot_path", type=click.Path(dir_okay=False),
+              help="Plot task errors over time and joints against their limits to a PNG.")
 @click.option("--quiet", "-q", is_flag=True, help="Print nothing but errors.")
 @_user_errors
-def run(config, summary_path, duration, dt, quiet):
+def run(config, summary_path, duration, dt, out_path, retime, max_acceleration, plot_path,
+        quiet):
     """Run the task stack in CONFIG and print a summary table."""
     from .config import load_setup
-    from .loop import run as run_loop
+    from .loop import run_setup
+    from .output import plot, write_trajectory
 
+    if retime and not out_path:
+        raise WbikError("--retime re-times the trajectory written by --out: give --out too")
+    for path, suffixes in ((out_path, (".csv", ".npz")), (plot_path, (".png",))):
+        if path and Path(path).suffix not in suffixes:  # fail before the run, not after
+            raise WbikError(f"{path}: the file name must end in {' or '.join(suffixes)}")
     setup = load_setup(config, duration=duration, dt=dt)
-    record = run_loop(setup.solver, setup.configuration, setup.dt, setup.duration)
-    summary = {"config": str(config), **record.summary()}
+    ticks = int(round(setup.duration / setup.dt))
+    with _progress(ticks, enabled=not quiet and ticks >= 2000) as progress:
+        record = run_setup(setup, progress)
+    summary = {"config": str(config), **record.summary(), "notes": setup.notes}
+    if out_path:
+        if retime:
+            from .motion.retime import retime as retime_trajectory
+
+            r = retime_trajectory(setup.robot, record.q, setup.dt, max_acceleration)
+            write_trajectory(record, setup.robot, out_path, r.times, r.q)
+            summary["retimed"] = {"duration": r.duration,
+                                  "velocity_limits": dict(zip(
+                                      setup.robot.joint_names if setup.robot.nq == setup.robot.nv
+                                      else [str(i) for i in range(setup.robot.nv)],
+                                      np.where(np.isfinite(r.velocity_limit), r.velocity_limit,
+                                               None).tolist())),
+                                  "acceleration_limit": r.acceleration_limit}
+        else:
+            write_trajectory(record, setup.robot, out_path)
+    if plot_path:
+        plot(record, setup.robot, plot_path)
     if summary_path:
         Path(summary_path).write_text(json.dumps(summary, indent=2) + "\n")
     if not quiet:
         click.echo(format_summary(summary))
+
+
+class _progress:
+    """A tqdm progress bar on stderr for long runs (nothing when disabled)."""
+
+    def __init__(self, total: int, enabled: bool):
+        self.total, self.enabled, self.bar = total, enabled, None
+
+    def __enter__(self):
+        if not self.enabled:
+            return None
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=self.total, unit="tick", file=sys.stderr, leave=False)
+        return lambda k, n: self.bar.update(1)
+
+    def __exit__(self, *exc):
+        if self.bar is not None:
+            self.bar.close()
 
 
 def format_summary(s: dict) -> str:
@@ -70,6 +126,11 @@ def format_summary(s: dict) -> str:
             detail = (f"pos {e['final_position_error']:.2e} m, "
                       f"rot {e['final_orientation_error']:.2e} rad")
         lines.append(f"{name:<28} {e['final_error']:>12.3e} {e['max_error']:>12.3e}  {detail}")
+    for note in s.get("notes", []):
+        lines.append(f"note: {note}")
+    if "retimed" in s:
+        lines.append(f"retimed: {s['retimed']['duration']:.3f} s under the velocity limits and "
+                     f"{s['retimed']['acceleration_limit']:g} rad/s^2")
     t = s["solve_time_us"]
     lines.append(f"solve time: median {t['median']:.1f} us, p99 {t['p99']:.1f} us; "
                  f"max limit violation {s['limits']['max_violation']:.3g}; "

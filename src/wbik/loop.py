@@ -91,19 +91,21 @@ class RunRecord:
 
 def run(solver, conf: Configuration, dt: float, duration: float,
         on_tick: Callable[[float, Configuration], None] | None = None,
-        progress: Callable[[int, int], None] | None = None) -> RunRecord:
+        progress: Callable[[int, int], None] | None = None,
+        monitors: list[Task] = ()) -> RunRecord:
     """Tick for ``duration`` seconds: ``on_tick(t, conf)`` may move targets before each solve.
 
     ``solver`` is any of wbik.solvers (weighted, hierarchical, classical). Recorded after each
-    tick (what the tick achieved): every task's error, its Jacobian's conditioning, and the
-    solver's per-level residuals and slack.
+    tick (what the tick achieved): every task's error (and each monitor's: tasks reported but
+    not solved for), its Jacobian's conditioning, and the solver's per-level residuals and
+    slack.
     """
     robot = conf.robot
     ticks = max(1, int(round(duration / dt)))
     rec = RunRecord(robot.name, robot.nq, robot.nv, dt)
     rec.q.append(conf.q.copy())
     rec.violations.append(robot.limit_violation(conf.q))
-    tasks = solver.stack.tasks
+    tasks = [*solver.stack.tasks, *monitors]  # monitors: reported, not solved for
     rec.errors = {t.name: {k: [] for k in t.errors(conf)} for t in tasks}
     dense = [t for t in tasks if t.selection is None]  # identity selections: all s = 1
     rec.singular = {t.name: [] for t in dense}
@@ -131,3 +133,9 @@ def run(solver, conf: Configuration, dt: float, duration: float,
             progress(k, ticks)
     rec.failures = solver.failures
     return rec
+
+
+def run_setup(setup, progress: Callable[[int, int], None] | None = None) -> RunRecord:
+    """Run a Setup built from a task-stack file: its motions move the targets each tick."""
+    return run(setup.solver, setup.configuration, setup.dt, setup.duration,
+               on_tick=setup.on_tick, progress=progress, monitors=setup.monitors)

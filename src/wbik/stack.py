@@ -38,7 +38,7 @@ class Stack:
         # Rate limits are evaluated first: the position box is clipped into them.
         self._rate = [c for c in constraints if c.kind == "rate"]
         self._position = [c for c in constraints if c.kind != "rate"]
-        self._rate_dt = None
+        self._rate_dt = self._dt = None
         self._rate_lb, self._rate_ub = np.zeros(nv), np.zeros(nv)
         self.regularization = regularization
 
@@ -51,6 +51,9 @@ class Stack:
         m = start
         A, b = np.zeros((m, nv)), np.zeros(m)
         self._dense = [(t, A[rows[t.name]], b[rows[t.name]]) for t in dense]
+        # A moving target is set for the end of the tick; the feedback (gain) covers that share
+        # of its motion over the tick, the feed-forward the rest: (1 - gain) dt v*.
+        self._moving = [(t, rows[t.name], np.sqrt(t.weight) * (1.0 - t.gain)) for t in dense]
         self._scale_rows = np.concatenate([np.sqrt(t.weight) for t in dense] + [np.zeros(0)])[:, None]
         self._scale_b = np.concatenate([np.sqrt(t.weight) * t.gain for t in dense] + [np.zeros(0)])
         # Diagonal tasks: constant contribution to H's diagonal, residuals scattered into g.
@@ -78,7 +81,9 @@ class Stack:
 
         Dense tasks first (``qp.rows``), then the identity-selection tasks. New arrays.
         """
-        b_diag = [np.sqrt(t.weight) * t.gain * e for t, e, _, _ in self._diagonal]
+        b_diag = [np.sqrt(t.weight) * (t.gain * e - (0 if t.feedforward is None else
+                                                    (1 - t.gain) * self._dt * t.feedforward))
+                  for t, e, _, _ in self._diagonal]
         return (np.vstack([self.qp.A, self._diagonal_rows]),
                 np.concatenate([self.qp.b, *b_diag]))
 
@@ -103,17 +108,23 @@ class Stack:
 
     def build(self, conf: Configuration, dt: float) -> QP:
         """Evaluate all tasks and constraints at conf (already updated) into the QP."""
-        qp = self.qp
+        qp, self._dt = self.qp, dt
         for task, J, e in self._dense:  # raw residuals and Jacobians, written in place ...
             task.compute(conf, e, J)
         A, b = qp.A, qp.b  # ... then scaled by sqrt(weight) (and the gain for b)
         np.multiply(A, self._scale_rows, out=A)
         np.multiply(b, self._scale_b, out=b)
+        for task, rows, scale in self._moving:
+            if task.feedforward is not None:  # a moving target: feed its velocity forward
+                b[rows] -= dt * scale * task.feedforward
         np.matmul(A.T, A, out=qp.H)
         np.matmul(A.T, b, out=qp.g)
         self._H_diag_view += self._h_diagonal
         for task, e, scale, index in self._diagonal:
             task.compute(conf, e, None)
-            qp.g[index] += scale * e
+            if task.feedforward is not None:
+                qp.g[index] += scale * e - task.weight * (1 - task.gain) * dt * task.feedforward
+            else:
+                qp.g[index] += scale * e
         self.bounds(conf, dt, qp.lb, qp.ub)
         return qp

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +19,9 @@ from ..tasks import (AlignmentTask, ComTask, DampingTask, DistanceTask, FrameTas
                      PositionTask, PostureTask, RelativeAlignmentTask, RelativeFrameTask,
                      RelativePositionTask, RelativeVectorTask, Task, VectorTask)
 from ..tasks.frame import as_rotation
+from ..motion import Curve, OnlineMotion, PoseSpace, Segment, TaskMotion, VectorSpace, Waypoints
+from ..motion.joint import plan_joint_motion
+from ..motion.spaces import JointSpace
 from .load import Source, read_config
 from .schema import StackConfig, Target
 
@@ -34,10 +37,18 @@ class Setup:
     dt: float
     duration: float
     source: str = ""
+    motions: list = field(default_factory=list)  # each: update(t) moves its task's target
+    monitors: list[Task] = field(default_factory=list)  # reported, not solved for
+    notes: list[str] = field(default_factory=list)  # what a user should know about the run
 
     @property
     def tasks(self) -> list[Task]:
         return self.stack.tasks
+
+    def on_tick(self, t: float, conf: Configuration) -> None:
+        """Move every moving target to time t (call before each solve)."""
+        for motion in self.motions:
+            motion.update(t)
 
 
 def load_setup(path: str | Path, duration: float | None = None,
@@ -68,12 +79,28 @@ def build_setup(cfg: StackConfig, src: Source) -> Setup:
     q = at(("initial", "joints"), robot.set_joints, q, cfg.initial.joints)
     conf = at(("initial",), Configuration, robot, q)
 
-    tasks = []
+    tasks, motions = [], []
     for i, t in enumerate(cfg.tasks):
         path = ("tasks", i)
         task = at(path, _make_task, robot, t)
         at(path + ("target",), _set_target, robot, conf, task, getattr(t, "target", None))
         tasks.append(task)
+        if t.motion is not None:
+            motions.append(at(path + ("motion",), make_motion, robot, conf, task, t.motion,
+                              cfg.dt))
+    monitors, notes = [], []
+    if cfg.joint_interpolation is not None:
+        # The seeds' joint-space interpolation: the tasks set q_T, a joint path gets there.
+        ji = cfg.joint_interpolation
+        segment, ik = at(("joint_interpolation",), plan_joint_motion, robot, tasks, conf.q,
+                         ji.duration, ji.profile)
+        if not ik.converged:
+            notes.append("joint_interpolation: the targets were not all reached by IK; the "
+                         "path goes to the best configuration found")
+        follow = PostureTask(robot, weight=1.0, name="joint_path")
+        follow.set_target_from_configuration(conf)
+        monitors, tasks = tasks, [follow]
+        motions = [TaskMotion(follow, segment)]
 
     constraints = []
     if cfg.constraints.velocity_limits.enabled:
@@ -91,7 +118,8 @@ def build_setup(cfg: StackConfig, src: Source) -> Setup:
                     sv.rank_tolerance)
     else:
         solver = at(("solver", "backend"), WeightedSolver, stack, sv.backend)
-    return Setup(robot, conf, stack, solver, cfg.dt, cfg.duration, src.path)
+    return Setup(robot, conf, stack, solver, cfg.dt, cfg.duration, src.path, motions, monitors,
+                 notes)
 
 
 def _make_task(robot: Robot, t) -> Task:
@@ -201,3 +229,70 @@ def _set_target(robot: Robot, conf: Configuration, task: Task, target: Target | 
         task.set_target(target.direction)
     elif target.value is not None:
         task.set_target(task.target + target.value if target.relative else target.value)
+
+
+def _space(task: Task):
+    if isinstance(task, (FrameTask, RelativeFrameTask)):
+        return PoseSpace()
+    if isinstance(task, (PositionTask, ComTask, RelativePositionTask, LookAtTask)):
+        return VectorSpace()
+    if isinstance(task, PostureTask):
+        return JointSpace(task.model)
+    raise WbikError(f"a {type(task).__name__} target cannot follow a motion; motions drive "
+                    "frame, position, CoM, relative position, look-at and posture targets")
+
+
+def _point(robot, conf, task, initial, spec, relative: bool, frame: str | None):
+    """A waypoint or goal as a target value (world frame), resolved at the start."""
+    rotation = target_rotation(spec)
+    pose_like = isinstance(initial, pin.SE3)
+    if rotation is not None and not pose_like:
+        raise WbikError(f"a {type(task).__name__} waypoint takes a position, not a rotation")
+    F = conf.frame_pose(robot.frame_id(frame)) if frame else pin.SE3.Identity()
+    offset = np.zeros(3) if spec.position is None else np.array(spec.position)
+    if pose_like:
+        p = initial.translation + F.rotation @ offset if relative else \
+            (F.act(offset) if spec.position is not None else initial.translation)
+        if rotation is None:
+            R = initial.rotation
+        else:
+            R = initial.rotation @ rotation if relative else F.rotation @ rotation
+        return pin.SE3(R, p)
+    if spec.position is None:
+        return initial.copy()
+    return initial + F.rotation @ offset if relative else F.act(offset)
+
+
+def make_motion(robot: Robot, conf: Configuration, task: Task, spec, dt: float):
+    """The motion a spec describes, starting from the task's initial value (its target
+    stated under ``target`` becomes the goal of interpolate and online motions)."""
+    space = _space(task)
+    goal = space.copy(task.target)
+    task.set_target_from_configuration(conf)
+    initial = space.copy(task.target)
+    if spec.type == "interpolate":
+        path = Segment(space, initial, goal, spec.duration, spec.profile)
+        return TaskMotion(task, _Delayed(path, spec.start), spec.feedforward)
+    if spec.type == "waypoints":
+        points = [(_point(robot, conf, task, initial, w, spec.relative, spec.frame), w.duration,
+                   w.profile or spec.profile) for w in spec.waypoints]
+        return TaskMotion(task, Waypoints(space, initial, points, spec.cyclic), spec.feedforward)
+    if spec.type in ("circle", "figure_eight"):
+        if isinstance(space, JointSpace):
+            raise WbikError("circles and figure-eights move positions and poses, not postures")
+        return TaskMotion(task, Curve(spec.type, initial, spec.radius, spec.period, spec.normal,
+                                      spec.ramp), spec.feedforward)
+    schedule = [(0.0, goal)] + [
+        (g.time, _point(robot, conf, task, initial, g, g.relative, None)) for g in spec.goals]
+    return OnlineMotion(task, dt, spec.max_velocity, spec.max_acceleration, spec.max_jerk,
+                        schedule)
+
+
+class _Delayed:
+    """A path that sets off ``start`` seconds into the run."""
+
+    def __init__(self, path, start: float):
+        self.path, self.start = path, start
+
+    def sample(self, t: float):
+        return self.path.sample(t - self.start)

@@ -9,7 +9,7 @@ import yaml
 from pydantic import ValidationError
 
 from ..errors import ConfigError
-from .schema import TASK_TYPES, StackConfig
+from .schema import MOTION_TYPES, TASK_TYPES, StackConfig
 
 
 class Source:
@@ -67,6 +67,7 @@ def _clean_loc(loc: tuple) -> tuple:
     for i, key in enumerate(loc):
         if isinstance(key, str) and (
             (i and isinstance(loc[i - 1], int) and key in TASK_TYPES)
+            or (i and loc[i - 1] == "motion" and key in MOTION_TYPES)
             or key in ("str", "RobotSpec", "float", "list[float]", "list[constrained-float]",
                        "constrained-float")
             or key.startswith(("function-", "list["))
@@ -80,10 +81,13 @@ def _message(err: dict) -> str:
     kind, msg, value = err["type"], err["msg"], err.get("input")
     if kind == "extra_forbidden":
         return "unknown key"
-    if kind == "union_tag_invalid":
-        return f"unknown task type {err['ctx']['tag']!r}; valid types: " + ", ".join(TASK_TYPES)
-    if kind == "union_tag_not_found":
-        return "missing key 'type'; valid types: " + ", ".join(TASK_TYPES)
+    if kind in ("union_tag_invalid", "union_tag_not_found"):
+        motion = "motion" in err["loc"][-1:] or str(err["ctx"].get("expected_tags", "")
+                                                      ).startswith("'interpolate'")
+        what, types = ("motion", MOTION_TYPES) if motion else ("task", TASK_TYPES)
+        if kind == "union_tag_not_found":
+            return f"missing key 'type'; valid {what} types: " + ", ".join(types)
+        return f"unknown {what} type {err['ctx']['tag']!r}; valid types: " + ", ".join(types)
     if kind in ("too_short", "too_long") and isinstance(value, list):
         n = err["ctx"].get("min_length") if kind == "too_short" else err["ctx"].get("max_length")
         return f"expected {n} numbers, got {len(value)}" if n is not None else msg

@@ -45,10 +45,75 @@ class Target(Strict):
     joints: dict[str, Finite] | None = None  # posture task: joint values over the posture
 
 
+class Waypoint(Strict):
+    """A pose or position to pass; rotation parts only for frame tasks."""
+
+    position: Vector3 | None = None
+    quat_wxyz: Quaternion | None = None
+    rotation_vector: Vector3 | None = None
+    rpy: Vector3 | None = None
+    duration: PositiveFloat  # s, to get here from the previous point
+    profile: str | None = None  # default: the motion's profile
+
+
+class InterpolateMotion(Strict):
+    """Task-space interpolation from the initial value to the target."""
+
+    type: Literal["interpolate"]
+    duration: PositiveFloat  # s
+    profile: str = "minimum_jerk"
+    start: NonNegative = 0.0  # s, when to set off
+    feedforward: bool = True
+
+
+class WaypointsMotion(Strict):
+    type: Literal["waypoints"]
+    waypoints: Annotated[list[Waypoint], Field(min_length=1)]
+    relative: bool = False  # waypoints are offsets from the initial value
+    frame: str | None = None  # waypoints in this frame's axes (its pose at t = 0)
+    profile: str = "minimum_jerk"
+    cyclic: bool = False  # back to the start, and again
+    feedforward: bool = True
+
+
+class CurveMotion(Strict):
+    type: Literal["circle", "figure_eight"]
+    radius: PositiveFloat  # m
+    period: PositiveFloat  # s per lap
+    normal: Vector3 = [0.0, 0.0, 1.0]  # the plane's normal, world axes
+    ramp: NonNegative = 0.5  # s of smooth start from rest
+    feedforward: bool = True
+
+
+class Goal(Strict):
+    time: NonNegative  # s: when this goal is set
+    relative: bool = False
+    position: Vector3 | None = None
+    quat_wxyz: Quaternion | None = None
+    rotation_vector: Vector3 | None = None
+    rpy: Vector3 | None = None
+
+
+class OnlineMotionSpec(Strict):
+    """Jerk-limited following of goals that change during the run (ruckig)."""
+
+    type: Literal["online"]
+    max_velocity: Weight  # m/s (rad/s for the rotation part): 1 number or one per axis
+    max_acceleration: Weight
+    max_jerk: Weight
+    goals: list[Goal] = []
+
+
+MotionSpec = Annotated[Union[InterpolateMotion, WaypointsMotion, CurveMotion, OnlineMotionSpec],
+                       Field(discriminator="type")]
+MOTION_TYPES = ("interpolate", "waypoints", "circle", "figure_eight", "online")
+
+
 class TaskBase(Strict):
     name: str | None = None
     gain: Gain = 1.0
     priority: Annotated[int, Field(ge=0)] = 0
+    motion: MotionSpec | None = None  # how the target moves; default: it is set at once
 
 
 class FrameTaskSpec(TaskBase):
@@ -211,6 +276,13 @@ class SolverSpec(Strict):
     rank_tolerance: Annotated[float, Field(gt=0.0, lt=1.0)] = 1e-9  # hierarchical
 
 
+class JointInterpolationSpec(Strict):
+    """Seeds' joint-space interpolation: IK for the targets, then a straight joint path."""
+
+    duration: PositiveFloat  # s
+    profile: str = "minimum_jerk"
+
+
 class InitialSpec(Strict):
     posture: str | None = None  # a named posture; default: the robot's default posture
     joints: dict[str, Finite] = {}  # joint values over that posture
@@ -224,3 +296,4 @@ class StackConfig(Strict):
     tasks: Annotated[list[TaskSpec], Field(min_length=1)]
     constraints: ConstraintsSpec = ConstraintsSpec()
     solver: SolverSpec = SolverSpec()
+    joint_interpolation: JointInterpolationSpec | None = None

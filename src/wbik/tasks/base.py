@@ -60,6 +60,10 @@ class Task:
             raise WbikError(f"task {name!r} gain must be in (0, 1], got {gain}")
         self.gain = float(gain)
         self.priority = int(priority)
+        # The target's velocity in residual coordinates (per second), set by a motion for the
+        # end of the tick: the step then follows J dq = -gain e + (1 - gain) dt feedforward
+        # (the feedback covers the gain's share of the target's motion). None: still target.
+        self.feedforward: np.ndarray | None = None
 
     def compute(self, conf: Configuration, e: np.ndarray, J: np.ndarray | None) -> None:
         """Write the residual e (dim) and its Jacobian J (dim x nv) at conf.

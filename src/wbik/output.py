@@ -1,0 +1,92 @@
+"""What a run leaves behind: the trajectory file (CSV or NPZ) and the plot."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from .errors import WbikError
+from .loop import RunRecord
+from .robot import Robot
+
+
+def coordinate_names(robot: Robot) -> list[str]:
+    """One name per q coordinate: the joint name, with a suffix for multi-coordinate joints
+    (root_joint.x ... root_joint.qw for a free flyer, joint.cos / joint.sin if continuous)."""
+    m, names = robot.model, []
+    for j in range(1, m.njoints):
+        n, name = m.nqs[j], m.names[j]
+        if n == 1:
+            names.append(name)
+        elif n == 2:
+            names += [f"{name}.cos", f"{name}.sin"]
+        elif n == 7:
+            names += [f"{name}.{c}" for c in ("x", "y", "z", "qx", "qy", "qz", "qw")]
+        else:
+            names += [f"{name}.{i}" for i in range(n)]
+    return names
+
+
+def write_trajectory(record: RunRecord, robot: Robot, path: str | Path,
+                     times: np.ndarray | None = None, qs: np.ndarray | None = None) -> None:
+    """Time, q by joint name and each task's error per tick, to .csv or .npz.
+
+    ``times``/``qs`` replace the run's own (a re-timed trajectory); task errors are then
+    left out, since they belong to the run's ticks.
+    """
+    path = Path(path)
+    if path.suffix not in (".csv", ".npz"):
+        raise WbikError(f"--out {path}: the file name must end in .csv or .npz")
+    if times is None:
+        times = np.array([0.0, *record.times])
+        qs = np.array(record.q)
+        errors = {f"error.{task}.{metric}": np.array([np.nan, *values])
+                  for task, metrics in record.errors.items() for metric, values in metrics.items()}
+    else:
+        errors = {}
+    columns = {"time": np.asarray(times)}
+    for i, name in enumerate(coordinate_names(robot)):
+        columns[f"q.{name}"] = np.asarray(qs)[:, i]
+    columns.update(errors)
+    if path.suffix == ".npz":
+        np.savez_compressed(path, **columns)
+        return
+    with path.open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(columns)
+        for row in zip(*columns.values()):
+            writer.writerow([f"{v:.9g}" for v in row])
+
+
+def plot(record: RunRecord, robot: Robot, path: str | Path) -> None:
+    """Task errors over time (log scale) and each limited joint against its limits."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = np.array(record.times)
+    qs = np.array(record.q)[1:]
+    fig, (ax_err, ax_q) = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
+    for task, metrics in record.errors.items():
+        for metric, values in metrics.items():
+            label = task if metric == "error" else f"{task} ({metric.removesuffix('_error')})"
+            ax_err.semilogy(t, np.maximum(values, 1e-16), label=label)
+    ax_err.set_ylabel("task error (m, rad, ...)")
+    ax_err.legend(fontsize=7, ncol=2)
+    ax_err.grid(True, which="both", alpha=0.3)
+    # each limited joint scaled to its range: 0 = lower limit, 1 = upper limit
+    span = robot.upper - robot.lower
+    for k, qi in enumerate(robot.limited_q):
+        ax_q.plot(t, (qs[:, qi] - robot.lower[k]) / span[k], lw=0.8)
+    ax_q.axhline(0.0, color="k", lw=1)
+    ax_q.axhline(1.0, color="k", lw=1)
+    ax_q.set_ylim(-0.05, 1.05)
+    ax_q.set_ylabel("joint position in its range\n(0 = lower, 1 = upper limit)")
+    ax_q.set_xlabel("time (s)")
+    fig.suptitle(f"{record.robot}: {record.ticks} ticks of {record.dt * 1e3:g} ms")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
