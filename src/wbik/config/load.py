@@ -89,8 +89,12 @@ def _message(err: dict) -> str:
             return f"missing key 'type'; valid {what} types: " + ", ".join(types)
         return f"unknown {what} type {err['ctx']['tag']!r}; valid types: " + ", ".join(types)
     if kind in ("too_short", "too_long") and isinstance(value, list):
-        n = err["ctx"].get("min_length") if kind == "too_short" else err["ctx"].get("max_length")
-        return f"expected {n} numbers, got {len(value)}" if n is not None else msg
+        ctx = err["ctx"]
+        n = ctx.get("min_length") if kind == "too_short" else ctx.get("max_length")
+        if value and all(isinstance(v, (int, float)) for v in value):  # a fixed-size vector
+            return f"expected {n} numbers, got {len(value)}"
+        bound = "at least" if kind == "too_short" else "at most"
+        return f"expected {bound} {n} item{'s' * (n != 1)}, got {len(value)}"
     if kind == "finite_number":
         return f"expected a finite number, got {value!r}"
     return f"{msg[0].lower()}{msg[1:]}" + (f" (got {value!r})" if kind != "missing" else "")

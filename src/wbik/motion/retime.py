@@ -12,6 +12,10 @@ from ..errors import WbikError
 from ..robot import Robot
 
 
+PATH_KNOTS = 150
+GRID_POINTS = 1000
+
+
 @dataclass
 class Retimed:
     times: np.ndarray
@@ -46,17 +50,22 @@ def retime(robot: Robot, qs: np.ndarray, dt: float, acceleration_limit: float,
         return Retimed(np.zeros(1), qs[:1], 0.0, robot.velocity_limit * velocity_scale,
                        acceleration_limit)
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(x, axis=0), axis=1))])
-    path = toppra.SplineInterpolator(s / s[-1], x)
+    s /= s[-1]
+    # Resample evenly in arc length: the spline through the ticks' samples (dense where the
+    # robot slowed down) would wiggle; even knots keep it close to the travelled path.
+    knots = np.linspace(0.0, 1.0, min(len(s), PATH_KNOTS))
+    path = toppra.SplineInterpolator(knots, np.stack([np.interp(knots, s, xi) for xi in x.T],
+                                                     axis=1))
     acc = np.full(model.nv, float(acceleration_limit))
+    gridpoints = np.linspace(0.0, 1.0, GRID_POINTS)  # where the limits are enforced
     problem = algorithm.TOPPRA(
         [constraint.JointVelocityConstraint(np.stack([-vel, vel], axis=1)),
          constraint.JointAccelerationConstraint(np.stack([-acc, acc], axis=1))],
-        path, parametrizer="ParametrizeConstAccel")
+        path, gridpoints=gridpoints, parametrizer="ParametrizeConstAccel")
     trajectory = problem.compute_trajectory()
     if trajectory is None:
         raise WbikError("the trajectory could not be time-parametrised under these limits")
     duration = float(trajectory.duration)
-    times = np.arange(0.0, duration + 0.5 * dt, dt)
-    times[-1] = min(times[-1], duration)
+    times = np.linspace(0.0, duration, int(np.ceil(duration / dt)) + 1)  # steps <= dt
     q = np.array([pin.integrate(model, qs[0], xi) for xi in trajectory(times)])
     return Retimed(times, q, duration, vel, float(acceleration_limit))

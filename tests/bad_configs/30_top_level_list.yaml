@@ -1,0 +1,3 @@
+# expect: expected a mapping of keys
+- robot: ur5
+- tasks: []

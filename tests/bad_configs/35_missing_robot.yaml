@@ -1,0 +1,2 @@
+# expect: robot: field required
+tasks: [{type: posture}]
