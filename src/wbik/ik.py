@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
+import scipy.linalg.lapack
 
 from .configuration import Configuration
 from .errors import WbikError
@@ -172,16 +173,31 @@ class IKSolver:
         self._H_diagonal = self._H.reshape(-1)[:: nv + 1]
         self._g = np.zeros(nv)
         self._qp = DaqpBackend()
+        self._dposv = scipy.linalg.lapack.dposv
+        self._unit_weights = bool(np.all(self.sqrt_w == 1.0))
         self._vector_space = robot.model.nq == nv
 
     def _step(self, q, current, mu):
-        """The damped Gauss-Newton step (J^T W J + mu I) dq = -J^T W e inside the box."""
-        np.multiply(self._sqrt_w_col, current.J, out=self._A)
-        np.matmul(self._A.T, self._A, out=self._H)
+        """The damped Gauss-Newton step (J^T W J + mu I) dq = -J^T W e inside the box.
+
+        Solved by Cholesky first (LAPACK's dposv); only a step that would cross a limit is
+        solved again as a box-constrained QP.
+        """
+        A = current.J
+        if not self._unit_weights:
+            A = np.multiply(self._sqrt_w_col, A, out=self._A)
+        np.matmul(A.T, A, out=self._H)
         self._H_diagonal += mu
-        np.matmul(self._A.T, current.b, out=self._g)
+        np.matmul(A.T, current.b, out=self._g)
+        _, x, info = self._dposv(self._H, self._g)  # H and g are copied: both stay intact
+        if info != 0:
+            return None
+        dq = np.negative(x, out=x)
         if not self._has_box:
-            return -np.linalg.solve(self._H, self._g)
+            return dq
+        moved = q[self._box_q] + dq[self._box_v]
+        if (moved >= self._box_lower).all() and (moved <= self._box_upper).all():
+            return dq
         self._lo[self._box_v] = self._box_lower - q[self._box_q]
         self._hi[self._box_v] = self._box_upper - q[self._box_q]
         return self._qp.solve(self._H, self._g, self._lo, self._hi)
