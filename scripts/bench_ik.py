@@ -1,0 +1,113 @@
+"""Converged-IK benchmark, TRAC-IK style: wbik against Pink and PlaCo on the same targets.
+
+For each robot (ur5, panda, kinova, talos's left arm): N random configurations inside the
+joint limits (fixed seed), their end-effector poses as targets, each solved from the start
+posture. Success = position error < 1e-5 m, orientation error < 1e-4 rad, inside the limits,
+within 5 ms wall time (restarts allowed). Prints success rate, median and mean time per solve.
+
+    .venv/bin/python scripts/bench_ik.py                 # 1000 targets, wbik + Pink + PlaCo
+    .venv/bin/python scripts/bench_ik.py -n 200 --robots panda ur5 --no-placo
+
+The sides run one after the other per robot, on exactly the same targets (PlaCo, which needs
+pin 3.8, in its own venv given by --placo-python, reading the targets from an .npz).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+import ik_scenarios as sc
+import wbik
+
+HERE = Path(__file__).resolve().parent
+
+
+def wbik_side(name: str, poses: np.ndarray) -> dict:
+    """Solve every target with one IKSolver (set up once, as a robot program would)."""
+    spec = sc.IK_ROBOTS[name]
+    full = sc.load_full(name)
+    locked = sc.locked_joints(name, full.model)
+    robot = wbik.load_robot({"example_robot_data": spec.robot, "locked_joints": locked or None})
+    model, q_start = sc.build_model(name)
+    assert model.nq == robot.nq and list(model.names) == list(robot.model.names)
+    task = wbik.FrameTask(robot, spec.frame)
+    solver = wbik.IKSolver(robot, [task], position_tolerance=sc.SUCCESS_POS,
+                           orientation_tolerance=sc.SUCCESS_ROT, time_budget=sc.BUDGET_S)
+    data, fid = model.createData(), model.getFrameId(spec.frame)
+    ok, times, iterations = [], [], []
+    clock = time.perf_counter
+    for T in poses:
+        task.set_target(pin.SE3(T))
+        start = clock()
+        result = solver.solve(q_start)
+        elapsed = clock() - start
+        success = sc.is_success(model, data, fid, T, result.q) and elapsed <= sc.BUDGET_S
+        ok.append(success)
+        times.append(elapsed)
+        iterations.append(result.iterations)
+    out = sc.summarize(ok, times)
+    out["median_iterations"] = float(np.median(iterations))
+    return out
+
+
+def pink_side(name: str, poses: np.ndarray) -> dict:
+    sys.path.insert(0, str(HERE))
+    from peers.pink_ik import run
+
+    return run(name, poses)
+
+
+def placo_side(python: str, name: str, poses: np.ndarray, qs: np.ndarray) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / f"{name}.npz"
+        sc.save_targets(path, name, poses, qs)
+        out = subprocess.run([python, str(HERE / "peers" / "placo_ik.py"), name, "--targets",
+                              str(path), "--json"], capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def row(label: str, r: dict) -> str:
+    extra = f", {r['median_iterations']:.0f} iterations" if "median_iterations" in r else ""
+    return (f"  {label:<6} success {r['success_rate']:6.2f} %   median {r['median_ms']:6.3f} ms"
+            f"   mean {r['mean_ms']:6.3f} ms{extra}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("-n", type=int, default=sc.N_TARGETS, help="targets per robot")
+    parser.add_argument("--seed", type=int, default=sc.SEED)
+    parser.add_argument("--robots", nargs="+", default=list(sc.IK_ROBOTS),
+                        choices=list(sc.IK_ROBOTS))
+    parser.add_argument("--no-pink", action="store_true")
+    parser.add_argument("--no-placo", action="store_true")
+    parser.add_argument("--placo-python", default=str(HERE.parents[1] / "placo-venv" / "bin"
+                                                      / "python"))
+    args = parser.parse_args()
+    use_placo = not args.no_placo and Path(args.placo_python).exists()
+    if not args.no_placo and not use_placo:
+        print(f"PlaCo skipped: no interpreter at {args.placo_python}")
+    for i, name in enumerate(args.robots):
+        poses, qs = sc.make_targets(name, args.n, args.seed)
+        sides = {"wbik": lambda: wbik_side(name, poses)}
+        if not args.no_pink:
+            sides["pink"] = lambda: pink_side(name, poses)
+        if use_placo:
+            sides["placo"] = lambda: placo_side(args.placo_python, name, poses, qs)
+        order = list(sides) if i % 2 == 0 else list(reversed(sides))  # alternate the order
+        results = {label: sides[label]() for label in order}
+        print(f"{name} ({args.n} targets, frame {sc.IK_ROBOTS[name].frame})", flush=True)
+        for label in sides:
+            print(row(label, results[label]), flush=True)
+
+
+if __name__ == "__main__":
+    main()
