@@ -55,10 +55,20 @@ def main():
               show_default=True, help="Joint acceleration limit for --retime (rad/s^2, m/s^2).")
 @click.option("--plot", "plot_path", type=click.Path(dir_okay=False),
               help="Plot task errors over time and joints against their limits to a PNG.")
+@click.option("--viz", is_flag=True,
+              help="Replay the run in a browser, in real time (Meshcat viewer served on "
+                   "127.0.0.1 only; the URL is printed).")
+@click.option("--speed", type=click.FloatRange(min=0, min_open=True), default=1.0,
+              show_default=True, help="Replay speed of --viz (0.5: half speed).")
+@click.option("--show-collision", is_flag=True,
+              help="Draw the collision geometry too (--viz, --record).")
+@click.option("--record", "record_path", type=click.Path(dir_okay=False),
+              help="Write a self-contained HTML replay of the run (offline, with animation "
+                   "controls) to this .html file.")
 @click.option("--quiet", "-q", is_flag=True, help="Print nothing but errors.")
 @_user_errors
 def run(config, summary_path, duration, dt, out_path, retime, max_acceleration, plot_path,
-        quiet):
+        viz, speed, show_collision, record_path, quiet):
     """Run the task stack in CONFIG and print a summary table."""
     from .config import load_setup
     from .loop import run_setup
@@ -66,13 +76,26 @@ def run(config, summary_path, duration, dt, out_path, retime, max_acceleration, 
 
     if retime and not out_path:
         raise WbikError("--retime re-times the trajectory written by --out: give --out too")
-    for path, suffixes in ((out_path, (".csv", ".npz")), (plot_path, (".png",))):
+    for path, suffixes in ((out_path, (".csv", ".npz")), (plot_path, (".png",)),
+                           (record_path, (".html",))):
         if path and Path(path).suffix not in suffixes:  # fail before the run, not after
             raise WbikError(f"{path}: the file name must end in {' or '.join(suffixes)}")
     setup = load_setup(config, duration=duration, dt=dt)
     ticks = int(round(setup.duration / setup.dt))
+    log = None
+    if viz or record_path:
+        from .viz import TargetLog
+
+        log = TargetLog(setup.tasks)  # each tick's targets, for the replay
+
+    def after_tick(k, n):
+        if log is not None:
+            log(k, n)
+        if progress is not None:
+            progress(k, n)
+
     with _progress(ticks, enabled=not quiet and ticks >= 2000) as progress:
-        record = run_setup(setup, progress)
+        record = run_setup(setup, after_tick)
     summary = {"config": str(config), **record.summary(), "notes": setup.notes}
     if out_path:
         if retime:
@@ -95,6 +118,20 @@ def run(config, summary_path, duration, dt, out_path, retime, max_acceleration, 
         Path(summary_path).write_text(json.dumps(summary, indent=2) + "\n")
     if not quiet:
         click.echo(format_summary(summary))
+    if record_path:
+        from .viz import record_html
+
+        record_html(setup.robot, record.q, record.dt, record_path, targets=log.series(),
+                    show_collision=show_collision)
+        if not quiet:
+            click.echo(f"replay written to {record_path}")
+    if viz:
+        from .viz import live
+
+        interactive = sys.stdin.isatty()
+        live(setup.robot, record.q, record.dt, targets=log.series(), speed=speed,
+             show_collision=show_collision, wait=60.0 if interactive else 0.0,
+             hold=interactive, echo=lambda m: click.echo(m, err=True))
 
 
 class _progress:

@@ -6,11 +6,11 @@
 - ``live(robot, qs, dt, targets)`` and ``targets_of(tasks)``: what ``wbik run --viz`` uses.
 """
 
-from .live import live, targets_of
+from .live import TargetLog, live, targets_of
 from .process import ViewerError
 from .record import record_html, sample
 from .scene import Shape, as_shape
 from .viewer import Viewer
 
 __all__ = ["Viewer", "ViewerError", "Shape", "as_shape", "record_html", "sample", "live",
-           "targets_of"]
+           "targets_of", "TargetLog"]

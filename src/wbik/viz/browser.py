@@ -52,6 +52,32 @@ def missing() -> str | None:
     return None
 
 
+def chromium_screenshot(url_or_path, out, size=(800, 600), budget_ms: int = 8000,
+                        profile_dir: str | Path | None = None, timeout: float = 120.0) -> Path:
+    """One screenshot with the Chromium command line (no Selenium): the page is given
+    ``budget_ms`` of virtual time to load its meshes first. A recorded replay starts playing
+    when loaded, so the picture shows it some way in; use ``Browser.seek`` for a given time."""
+    import subprocess
+
+    out = Path(out).resolve()
+    url = str(url_or_path)
+    if "://" not in url:
+        url = Path(url).resolve().as_uri()
+    profile = Path(profile_dir or tempfile.mkdtemp(prefix="wbik-chromium-"))
+    try:
+        subprocess.run([CHROMIUM, *CHROMIUM_FLAGS, f"--user-data-dir={profile}",
+                        f"--window-size={size[0]},{size[1]}",
+                        f"--virtual-time-budget={int(budget_ms)}", f"--screenshot={out}", url],
+                       check=True, timeout=timeout, stdin=subprocess.DEVNULL,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    finally:
+        if profile_dir is None:
+            shutil.rmtree(profile, ignore_errors=True)
+    if not out.exists():
+        raise RuntimeError(f"chromium wrote no screenshot to {out}")
+    return out
+
+
 class Browser:
     """One headless Chromium window of ``size`` pixels with a fresh profile.
 

@@ -28,6 +28,25 @@ def targets_of(tasks: Iterable) -> dict[str, pin.SE3 | np.ndarray]:
     return out
 
 
+class TargetLog:
+    """Targets of ``tasks`` at each configuration of a run, for moving targets.
+
+    Take it before the run (the targets at q[0]) and call it after each tick, e.g. as (or
+    from) ``wbik.loop.run``'s ``progress(k, ticks)`` callback; ``series()`` then gives
+    {name: [target at q[0], at q[1], ...]}, which ``record_html`` and ``live`` animate."""
+
+    def __init__(self, tasks: Iterable):
+        self.tasks = list(tasks)
+        self.snapshots = [targets_of(self.tasks)]
+
+    def __call__(self, *_args) -> None:
+        self.snapshots.append(targets_of(self.tasks))
+
+    def series(self) -> dict[str, list]:
+        names = self.snapshots[0].keys()
+        return {name: [snap[name] for snap in self.snapshots] for name in names}
+
+
 def live(robot: Robot, qs: Sequence[np.ndarray], dt: float,
          targets: Mapping[str, object] | None = None, speed: float = 1.0,
          show_collision: bool = False, fps: float = DEFAULT_FPS, wait: float | None = 30.0,
@@ -36,7 +55,7 @@ def live(robot: Robot, qs: Sequence[np.ndarray], dt: float,
     """Show a run in a browser in real time, then close the server.
 
     Starts a viewer on 127.0.0.1, prints its URL through ``echo`` (default: stderr), draws
-    the targets, waits up to ``wait`` s (None: without limit, 0: not at all) for a browser
+    the targets (fixed, or per-configuration series that move along), waits up to ``wait`` s (None: without limit, 0: not at all) for a browser
     page to connect, lets it load the meshes for ``settle`` s, plays qs at ``speed`` times
     real time (at most ``fps`` displays per second) and returns. With ``hold`` it then loads
     the run as a replay animation into the page (Open Controls > Animations) and keeps the
@@ -56,10 +75,10 @@ def live(robot: Robot, qs: Sequence[np.ndarray], dt: float,
         for name, target in (targets or {}).items():
             viewer.show_target(name, target)
         viewer.display(qs[0])
-        from .scene import as_matrix
+        from .scene import as_matrix, first_target
 
-        viewer.frame([qs[0], qs[-1]],
-                     extra_points=[as_matrix(t)[:3, 3] for t in (targets or {}).values()])
+        viewer.frame([qs[0], qs[-1]], extra_points=[
+            as_matrix(first_target(t))[:3, 3] for t in (targets or {}).values()])
         say(f"wbik: viewer at {viewer.url}")
         if wait is None or wait > 0:
             say("wbik: waiting for a browser to open it"
@@ -68,13 +87,13 @@ def live(robot: Robot, qs: Sequence[np.ndarray], dt: float,
                 say("wbik: no browser connected; not playing")
                 return False
             time.sleep(settle)
-        shown = viewer.animate(qs, dt, speed=speed, fps=fps)
+        shown = viewer.animate(qs, dt, speed=speed, fps=fps, targets=targets)
         played = True
         say(f"wbik: played {(len(qs) - 1) * dt:g} s of run in {shown} frames")
         if hold:
             from .record import build_animation
 
-            viewer.vis.set_animation(build_animation(viewer, qs, dt, fps), play=False)
+            viewer.vis.set_animation(build_animation(viewer, qs, dt, fps, targets), play=False)
             say("wbik: replay it from the page (Open Controls > Animations); "
                 "Ctrl-C to close the viewer")
             while True:

@@ -17,9 +17,9 @@ from .viewer import DEFAULT_FPS, Viewer
 def sample(n: int, dt: float, fps: float) -> tuple[np.ndarray, np.ndarray]:
     """Which of n configurations (one per dt s, the first at t = 0) to show at ``fps``.
 
-    Returns (frame numbers, indices): frame k is shown at k / fps s; the last frame is the
-    last configuration, at its own time (a fractional frame number when the run's length is
-    not a whole number of display periods).
+    Returns (frame numbers, indices): frame k is shown at k / fps s with the configuration
+    nearest that time; a last frame shows the last configuration at its own time (a
+    fractional frame number when the run's length is not a whole number of periods).
     """
     if n < 1:
         raise ValueError("no configurations to replay")
@@ -29,15 +29,16 @@ def sample(n: int, dt: float, fps: float) -> tuple[np.ndarray, np.ndarray]:
     whole = int(np.floor(duration * fps + 1e-9))
     frames = np.arange(whole + 1, dtype=float)
     idx = np.minimum(np.rint(frames / fps / dt).astype(int), n - 1)
-    if idx[-1] != n - 1:
+    if frames[-1] < duration * fps - 1e-9:  # the clip lasts exactly as long as the run
         frames = np.append(frames, duration * fps)
         idx = np.append(idx, n - 1)
     return frames, idx
 
 
 def build_animation(viewer: Viewer, qs: Sequence[np.ndarray], dt: float,
-                    fps: float = DEFAULT_FPS) -> Animation:
-    """A Meshcat Animation moving every drawn geometry of ``viewer`` through qs.
+                    fps: float = DEFAULT_FPS, targets: Mapping | None = None) -> Animation:
+    """A Meshcat Animation moving every drawn geometry of ``viewer`` through qs, and the
+    targets given as per-configuration series (moving targets) along.
 
     Each geometry gets position, quaternion and (for scaled or mirrored meshes) scale tracks,
     split as three.js splits a matrix (``scene.decompose``), so mirrored meshes stay right.
@@ -50,41 +51,55 @@ def build_animation(viewer: Viewer, qs: Sequence[np.ndarray], dt: float,
     groups = [(g, kind, pin.GeometryData(g)) for g, kind in groups if g is not None]
     anim = Animation(default_framerate=fps)
     frames, idx = sample(len(qs), dt, fps)
+    moving = {}
+    for name, value in (targets or {}).items():
+        series = scene.target_series(value, len(qs))
+        if series is not None:
+            moving[f"{scene.TARGETS}/{scene.node_name(name)}"] = series
     previous: dict[str, np.ndarray] = {}
+
+    def key(at, name, T):
+        position, quat, split_scale = scene.decompose(T)
+        quat = np.array(quat)
+        if name in previous and np.dot(previous[name], quat) < 0:
+            quat = -quat  # the same rotation, the short way from the last key
+        previous[name] = quat
+        node = at[name]
+        node.set_property("position", "vector3", position)
+        node.set_property("quaternion", "quaternion", [float(c) for c in quat])
+        return split_scale
+
     for frame, i in zip(frames, idx):
         pin.forwardKinematics(model, data, np.asarray(qs[i], dtype=float))
         at = anim.at_frame(viewer.vis, float(frame))
+        for name, series in moving.items():
+            key(at, name, scene.as_matrix(series[i]))
         for geom_model, kind, geom_data in groups:
             pin.updateGeometryPlacements(model, data, geom_model, geom_data)
             for k, obj in enumerate(geom_model.geometryObjects):
                 name = viewer.pin_viz.getViewerNodeName(obj, kind)
                 scale = np.asarray(obj.meshScale, dtype=float)
                 T = geom_data.oMg[k].homogeneous @ np.diag([*scale, 1.0])
-                position, quat, split_scale = scene.decompose(T)
-                quat = np.array(quat)
-                if name in previous and np.dot(previous[name], quat) < 0:
-                    quat = -quat  # the same rotation, the short way from the last key
-                previous[name] = quat
-                node = at[name]
-                node.set_property("position", "vector3", position)
-                node.set_property("quaternion", "quaternion", [float(c) for c in quat])
-                if frame == frames[0] or frame == frames[-1]:
-                    if not np.allclose(split_scale, 1.0):
-                        node.set_property("scale", "vector3", split_scale)
+                split_scale = key(at, name, T)
+                if (frame == frames[0] or frame == frames[-1]) and \
+                        not np.allclose(split_scale, 1.0):
+                    at[name].set_property("scale", "vector3", split_scale)
     return anim
 
 
 def record_html(robot: Robot, qs: Sequence[np.ndarray], dt: float, path: str | Path,
                 targets: Mapping[str, object] | None = None, show_collision: bool = False,
                 fps: float = DEFAULT_FPS, obstacles: Mapping[str, tuple] | None = None,
-                play: bool = True) -> Path:
+                play: bool = True, camera: tuple | None = None) -> Path:
     """Write one self-contained HTML file that replays qs (one per dt s) offline.
 
     The page has Meshcat's animation controls (Open Controls > Animations: play, pause,
     reset, time, timeScale) and starts playing once loaded unless ``play`` is False. The run
     is subsampled to ``fps`` frames per second of run time. ``targets`` maps names to
-    poses (drawn as triads) or points (spheres), e.g. ``targets_of(setup.tasks)``;
-    ``obstacles`` maps names to (shape, pose). Meshes, viewer script and all are inlined
+    poses (drawn as triads) or points (spheres), e.g. ``targets_of(setup.tasks)``, or to a
+    series of them, one per configuration (a moving target, e.g. from ``TargetLog``);
+    ``obstacles`` maps names to (shape, pose); ``camera`` is (target, eye) in world
+    coordinates, by default framing the robot over the run. Meshes, viewer script and all are inlined
     (several MB); the file opens from disk with no server and no network.
     """
     path = Path(path)
@@ -98,9 +113,12 @@ def record_html(robot: Robot, qs: Sequence[np.ndarray], dt: float, path: str | P
         for name, (shape, pose) in (obstacles or {}).items():
             viewer.show_obstacle(name, shape, pose)
         viewer.display(qs[0])
-        points = [scene.as_matrix(t)[:3, 3] for t in targets.values()]
-        viewer.frame([qs[0], qs[len(qs) // 2], qs[-1]], extra_points=points)
-        viewer.vis.set_animation(build_animation(viewer, qs, dt, fps), play=play,
+        if camera is None:
+            points = [scene.as_matrix(scene.first_target(t))[:3, 3] for t in targets.values()]
+            viewer.frame([qs[0], qs[len(qs) // 2], qs[-1]], extra_points=points)
+        else:
+            viewer.set_camera(*camera)
+        viewer.vis.set_animation(build_animation(viewer, qs, dt, fps, targets), play=play,
                                  repetitions=1)
         html = viewer.static_html()
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -21,7 +21,7 @@ OBSTACLES = "obstacles"
 
 TARGET_COLOR = 0xFF8C00  # points: dark orange
 OBSTACLE_COLOR = 0xB0B0B0
-COLLISION_RGBA = (1.0, 0.45, 0.1, 0.45)  # collision geometry drawn over the visuals
+COLLISION_RGBA = (1.0, 0.45, 0.1, 0.35)  # collision geometry drawn over the visuals
 VERTICAL_FOV = 75.0  # deg, Meshcat's default PerspectiveCamera
 VIEW_DIRECTION = np.array([1.0, 0.75, 0.45])  # camera sits front-left-above the robot
 
@@ -62,6 +62,32 @@ def is_point(target) -> bool:
     if isinstance(target, (pin.SE3, tuple)):
         return False
     return np.asarray(target, dtype=float).shape == (3,)
+
+
+def _is_single_target(value) -> bool:
+    if isinstance(value, pin.SE3):
+        return True
+    if isinstance(value, tuple) and len(value) == 2 and np.shape(value[1]) == (4,):
+        return True  # (position, quat_wxyz)
+    try:
+        return np.asarray(value, dtype=float).shape in {(3,), (4, 4)}
+    except (TypeError, ValueError):
+        return False
+
+
+def target_series(value, n: int) -> list | None:
+    """The per-configuration targets when ``value`` is a sequence of n targets (a moving
+    target, entry i at the time of configuration i), else None (one fixed target)."""
+    if _is_single_target(value) or not isinstance(value, (list, tuple)) or len(value) != n:
+        return None
+    if not all(_is_single_target(v) for v in value):
+        return None
+    return list(value)
+
+
+def first_target(value):
+    """A fixed target, or the first of a series."""
+    return value if _is_single_target(value) else value[0]
 
 
 def decompose(T: np.ndarray) -> tuple[list[float], list[float], list[float]]:
@@ -223,16 +249,15 @@ def draw_target(vis, target, size: float = 0.1, color=TARGET_COLOR) -> None:
 
 
 # ---- camera -----------------------------------------------------------------------------------
-def bounds(model: pin.Model, geom_model: pin.GeometryModel | None, qs,
-           extra_points=()) -> tuple[np.ndarray, np.ndarray]:
-    """World axis-aligned box around the geometry at q (mesh boxes where known); ``qs`` is
-    one configuration or a list of them (the box holds the robot at each)."""
+def geometry_points(model: pin.Model, geom_model: pin.GeometryModel | None, qs,
+                    extra_points=()) -> np.ndarray:
+    """World points around the robot at q (the corners of each mesh's box where known, else
+    the joint origins); ``qs`` is one configuration or a list of them."""
     qs = np.atleast_2d(np.asarray(qs, dtype=float))
-    points = [np.asarray(p, dtype=float) for p in extra_points]
+    points = [np.asarray(p, dtype=float).reshape(3) for p in extra_points]
     for q in qs:
         points.extend(_geometry_points(model, geom_model, q))
-    P = np.array(points)
-    return P.min(axis=0), P.max(axis=0)
+    return np.array(points)
 
 
 def _geometry_points(model, geom_model, q) -> list[np.ndarray]:
@@ -244,36 +269,45 @@ def _geometry_points(model, geom_model, q) -> list[np.ndarray]:
         pin.updateGeometryPlacements(model, data, geom_model, gdata)
         for i, obj in enumerate(geom_model.geometryObjects):
             M = gdata.oMg[i]
-            corners = None
+            corners = np.zeros((1, 3))
             try:
                 obj.geometry.computeLocalAABB()
-                lo, hi = np.array(obj.geometry.aabb_local.min_), np.array(
-                    obj.geometry.aabb_local.max_)
+                lo = np.array(obj.geometry.aabb_local.min_)
+                hi = np.array(obj.geometry.aabb_local.max_)
                 if np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(hi >= lo):
                     corners = np.array([[x, y, z] for x in (lo[0], hi[0])
                                         for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
                     corners = corners * np.asarray(obj.meshScale)
             except (AttributeError, RuntimeError):
-                corners = None
-            if corners is None:
-                corners = np.zeros((1, 3))
+                pass
             points.extend(M.rotation @ c + M.translation for c in corners)
     else:
         points.extend(np.array(data.oMi[j].translation) for j in range(model.njoints))
     return points
 
 
-def camera_for(lo: np.ndarray, hi: np.ndarray, direction=VIEW_DIRECTION,
-               aspect: float = 4 / 3, margin: float = 0.95) -> tuple[np.ndarray, np.ndarray]:
-    """(target, eye) that frame the box [lo, hi] seen from ``direction``: its bounding
-    sphere, times ``margin``, fits the narrower field of view."""
-    centre = (lo + hi) / 2
-    radius = max(float(np.linalg.norm(hi - lo)) / 2, 0.05)
-    half_v = math.radians(VERTICAL_FOV) / 2
-    half = min(half_v, math.atan(math.tan(half_v) * aspect))
-    distance = margin * radius / math.sin(half)
+def camera_for(points: np.ndarray, direction=VIEW_DIRECTION, aspect: float = 4 / 3,
+               margin: float = 1.1) -> tuple[np.ndarray, np.ndarray]:
+    """(target, eye): looking from ``direction`` at the centre of the points' box, from the
+    nearest distance at which every point is inside the view (vertical field of view
+    VERTICAL_FOV, width ``aspect`` x height), times ``margin``."""
+    P = np.atleast_2d(np.asarray(points, dtype=float))
+    target = (P.min(axis=0) + P.max(axis=0)) / 2
     d = np.asarray(direction, dtype=float)
-    return centre, centre + distance * d / np.linalg.norm(d)
+    d = d / np.linalg.norm(d)
+    forward = -d
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    if np.linalg.norm(right) < 1e-9:  # looking straight down or up
+        right = np.array([0.0, -1.0, 0.0]) if forward[2] < 0 else np.array([0.0, 1.0, 0.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    tan_v = math.tan(math.radians(VERTICAL_FOV) / 2)
+    tan_h = tan_v * aspect
+    C = P - target
+    depth = C @ forward  # along the view, beyond the target
+    need = np.concatenate([np.abs(C @ up) / tan_v - depth, np.abs(C @ right) / tan_h - depth])
+    distance = max(float(need.max()) * margin, 0.2)
+    return target, target + distance * d
 
 
 def set_camera(vis, target, eye) -> None:

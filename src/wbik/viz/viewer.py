@@ -8,9 +8,15 @@ import time
 import webbrowser
 from collections.abc import Sequence
 
-import meshcat
+import warnings
+
 import numpy as np
 import zmq
+
+with warnings.catch_warnings():  # meshcat's server module imports zmq.eventloop.ioloop
+    warnings.simplefilter("ignore", DeprecationWarning)
+    import meshcat
+    import meshcat.servers.zmqserver  # noqa: F401
 from pinocchio.visualize import MeshcatVisualizer
 
 from ..robot import Robot
@@ -48,6 +54,8 @@ class Viewer:
             self.pin_viz.initViewer(viewer=self.vis)
             self.pin_viz.loadViewerModel(rootNodeName=scene.ROOT,
                                          collision_color=list(scene.COLLISION_RGBA))
+            if self.show_collision:
+                self._relight_collision_meshes()
             self.pin_viz.displayCollisions(self.show_collision)
             self.q = robot.q0
             self.set_background()
@@ -59,6 +67,27 @@ class Viewer:
         except BaseException:
             self.close()
             raise
+
+    def _relight_collision_meshes(self) -> None:
+        """Collision meshes read from files get an unlit material (the STL files of the
+        bundled robots carry zero or invalid normals, which leave a lit material black),
+        drawn through the visual meshes they often coincide with."""
+        import meshcat.geometry as mg
+        import pinocchio as pin
+
+        r, g, b, a = scene.COLLISION_RGBA
+        # unlit (normals ignored), and seen through the visual meshes it coincides with or
+        # sits just inside of
+        mat = mg.MeshBasicMaterial(color=scene.color_int((r, g, b)), opacity=a,
+                                   transparent=True, depthTest=False, depthWrite=False)
+        for obj in self.robot.collision_model.geometryObjects:
+            if not obj.meshPath or obj.meshPath.upper() in ("BOX", "CYLINDER", "SPHERE",
+                                                             "CAPSULE", "CONE"):
+                continue  # a primitive: Pinocchio's own shape has proper normals
+            geom = self.pin_viz.loadMeshFromFile(obj)
+            if isinstance(geom, mg.Geometry) and not hasattr(geom, "path"):
+                name = self.pin_viz.getViewerNodeName(obj, pin.GeometryType.COLLISION)
+                self.vis[name].set_object(geom, mat)
 
     def _guard_socket(self) -> None:
         sock = self.vis.window.zmq_socket
@@ -120,9 +149,10 @@ class Viewer:
     def show_target(self, name: str, target, size: float = 0.1,
                     color=scene.TARGET_COLOR) -> None:
         """Draw a task target: a pose (SE3, 4x4, (position, quat_wxyz)) as a frame triad of
-        ``size`` m, a 3-vector as a sphere. Calling again with the same name moves it."""
+        ``size`` m, a 3-vector as a sphere (a series of them: the first). Calling again with
+        the same name redraws it."""
         self._request(scene.draw_target, self.vis[scene.TARGETS][scene.node_name(name)],
-                      target, size, color)
+                      scene.first_target(target), size, color)
 
     def show_obstacle(self, name: str, shape, pose=None) -> None:
         """Draw an obstacle: ``shape`` a wbik.viz.Shape or a dict (see ``as_shape``), ``pose``
@@ -145,14 +175,16 @@ class Viewer:
         """Look from ``eye`` at ``target`` (world coordinates, metres)."""
         self._request(scene.set_camera, self.vis, target, eye)
 
-    def frame(self, q=None, direction=scene.VIEW_DIRECTION, extra_points=()) -> None:
+    def frame(self, q=None, direction=scene.VIEW_DIRECTION, extra_points=(),
+              margin: float = 1.1) -> None:
         """Aim the camera so the robot at q (default: as displayed; or a list of
-        configurations, all of them) and ``extra_points`` fill the view."""
+        configurations, all of them) and ``extra_points`` fill the view; ``margin`` scales
+        the distance at which they would just fit."""
         q = self.q if q is None else q
         geom = self.robot.visual_model if self.robot.visual_model is not None \
             else self.robot.collision_model
-        lo, hi = scene.bounds(self.robot.model, geom, q, extra_points)
-        self.set_camera(*scene.camera_for(lo, hi, direction))
+        points = scene.geometry_points(self.robot.model, geom, q, extra_points)
+        self.set_camera(*scene.camera_for(points, direction, margin=margin))
 
     def show_grid(self, visible: bool = True) -> None:
         """Show or hide Meshcat's floor grid (headless SwiftShader draws only the far half of
@@ -172,19 +204,25 @@ class Viewer:
 
     # ---- playback ---------------------------------------------------------------------------
     def animate(self, qs: Sequence[np.ndarray], dt: float, speed: float = 1.0,
-                fps: float = DEFAULT_FPS) -> int:
-        """Play the configurations qs (one per ``dt`` s) in real time divided by ``speed``.
+                fps: float = DEFAULT_FPS, targets: dict | None = None) -> int:
+        """Play the configurations qs (one per ``dt`` s) at ``speed`` times real time.
 
         At most ``fps`` displays per second: at each display the configuration due at that
         wall-clock time is shown (ticks in between are skipped, a slow display drops frames
-        rather than slowing the replay); the last configuration is always shown. Returns the
-        number of displays.
+        rather than slowing the replay); the last configuration is always shown. ``targets``
+        maps names of targets drawn with ``show_target`` to per-configuration series (moving
+        targets), moved along. Returns the number of displays.
         """
         if not len(qs):
             return 0
         if dt <= 0 or speed <= 0 or fps <= 0:
             raise ValueError("dt, speed and fps must be positive")
         last = len(qs) - 1
+        moving = {}
+        for name, value in (targets or {}).items():
+            series = scene.target_series(value, len(qs))
+            if series is not None:
+                moving[scene.node_name(name)] = series
         period = 1.0 / fps
         start = time.perf_counter()
         shown = 0
@@ -192,6 +230,9 @@ class Viewer:
             now = time.perf_counter()
             i = min(last, int((now - start) * speed / dt + 1e-9))
             self.display(qs[i])
+            for name, series in moving.items():
+                self._request(self.vis[scene.TARGETS][name].set_transform,
+                              scene.as_matrix(series[i]))
             shown += 1
             if i == last:
                 return shown
