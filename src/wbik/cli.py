@@ -94,7 +94,7 @@ def run(config, summary_path, duration, dt, out_path, retime, max_acceleration, 
         if progress is not None:
             progress(k, n)
 
-    with _progress(ticks, enabled=not quiet and ticks >= 2000) as progress:
+    with _progress(ticks, enabled=not quiet and ticks >= 2000 and sys.stderr.isatty()) as progress:
         record = run_setup(setup, after_tick)
     summary = {"config": str(config), **record.summary(), "notes": setup.notes}
     if out_path:

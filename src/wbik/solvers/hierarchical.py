@@ -23,7 +23,16 @@ from .report import LevelReport, StepReport, active_bounds
 from .weighted import DEFAULT_BACKEND, check_dt, finite
 
 
-LOWER_EPS_PROX = 1e-8
+# Below the top level the level's own Hessian is nearly singular on the directions that the
+# levels above fix (only lambda acts there), which makes the QP slow and fragile. Adding
+# rho ||E (dq - dq_above)||^2 changes nothing on the feasible set E dq = E dq_above, so the
+# solution is the same, and the Hessian H + rho E^T E is well conditioned.
+EQUALITY_CONDITIONING = 1.0
+# A level above the last rarely fixes every direction (feet and CoM leave the arms free):
+# its lambda only picks one step of its optimal set, and the levels below re-optimise over
+# that whole set through the equalities. 1e-6 there (1e-9 would leave the Hessian numerically
+# singular and daqp 3x slower) moves the level's own residual by ~lambda / sigma^2 at most.
+UPPER_LEVEL_REGULARIZATION = 1e-6
 
 
 def independent_rows(E: np.ndarray, tolerance: float) -> np.ndarray:
@@ -43,15 +52,12 @@ class HierarchicalSolver:
                  rank_tolerance: float = 1e-9, **backend_options):
         self.stack = stack
         self.priorities = stack.priorities
+        last = len(self.priorities) - 1
         self.levels_ = [Stack(stack.nv, [t for t in stack.tasks if t.priority == p],
-                              regularization=stack.regularization) for p in self.priorities]
+                              regularization=stack.regularization if k == last else
+                              max(stack.regularization, UPPER_LEVEL_REGULARIZATION))
+                        for k, p in enumerate(self.priorities)]
         self.backend = make_backend(backend, **backend_options)
-        # Below the top level the Hessian is nearly singular on the directions the levels
-        # above fix: daqp then runs its proximal-point iterations (same solution, well
-        # conditioned, and ~20x faster here than a direct solve).
-        self.lower_backend = (make_backend(backend, **{"eps_prox": LOWER_EPS_PROX,
-                                                       **backend_options})
-                              if backend == "daqp" else self.backend)
         self.rank_tolerance = rank_tolerance
         self.report = StepReport()
         self.failures = 0
@@ -61,12 +67,14 @@ class HierarchicalSolver:
 
     def _solve_level(self, qp, E, dq):
         """Level QP under the box and E dq' = E dq; None if it fails."""
-        lb, ub = self._lb, self._ub
+        lb, ub, solve = self._lb, self._ub, self.backend.solve
         if E is None:
-            return self.backend.solve(qp.H, qp.g, lb, ub)
-        solve = self.lower_backend.solve
+            return solve(qp.H, qp.g, lb, ub)
+        f = E @ dq
+        H = qp.H + EQUALITY_CONDITIONING * (E.T @ E)
+        g = qp.g - EQUALITY_CONDITIONING * (E.T @ f)
         try:
-            sol = solve(qp.H, qp.g, lb, ub, E=E, f=E @ dq)
+            sol = solve(H, g, lb, ub, E=E, f=f)
         except (ValueError, RuntimeError, ArithmeticError):
             sol = None
         if finite(sol):
@@ -74,7 +82,7 @@ class HierarchicalSolver:
         # Dependent rows (say, more constraints above than joints) can stall the solver:
         # keep an independent subset, which constrains the same steps.
         E = independent_rows(E, self.rank_tolerance)
-        return solve(qp.H, qp.g, lb, ub, E=E, f=E @ dq) if len(E) else solve(qp.H, qp.g, lb, ub)
+        return solve(H, g, lb, ub, E=E, f=E @ dq) if len(E) else solve(H, g, lb, ub)
 
     def solve(self, conf: Configuration, dt: float) -> np.ndarray:
         check_dt(dt)
