@@ -106,6 +106,8 @@ class _Residual:
             self.views.append((t, self.e[start:start + t.dim], self.J[start:start + t.dim]))
             start += t.dim
         self.sqrt_w = sqrt_w
+        if np.all(sqrt_w == 1.0):  # unit weights: the weighted residual is the residual
+            self.b, self.sqrt_w = self.e, None
         self.cost = np.inf
 
     def evaluate(self, conf, q):
@@ -113,7 +115,8 @@ class _Residual:
         conf.update()
         for task, e, J in self.views:
             task.compute(conf, e, J)
-        np.multiply(self.sqrt_w, self.e, out=self.b)
+        if self.sqrt_w is not None:
+            np.multiply(self.sqrt_w, self.e, out=self.b)
         self.cost = float(self.b @ self.b)
         return self
 
