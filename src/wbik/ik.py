@@ -83,12 +83,12 @@ def _blocks(tasks, position_tolerance, orientation_tolerance, tolerance):
     return out
 
 
-def _exactly_converged(tasks, conf, position_tolerance, orientation_tolerance) -> bool:
+def _exactly_converged(residuals, tasks, position_tolerance, orientation_tolerance) -> bool:
     """The log6 residual's linear part is not the position error far from the goal; check
-    the real errors before declaring success."""
+    the real errors (``residuals``: each task's errors()) before declaring success."""
     for t in tasks:
         if isinstance(t, (FrameTask, RelativeFrameTask)):
-            e = t.errors(conf)
+            e = residuals[t.name]
             if e["position_error"] > position_tolerance or \
                     e["orientation_error"] > orientation_tolerance:
                 return False
@@ -236,8 +236,10 @@ class IKSolver:
                 if (np.add.reduceat(e * e, self._block_starts) <= self._block_tol2).all():
                     conf.q = q  # conf may hold the last (rejected) trial
                     conf.update()
-                    if _exactly_converged(tasks, conf, *self.tolerances):
-                        return _result(tasks, conf, q, True, iterations, restarts, t0)
+                    residuals = {t.name: t.errors(conf) for t in tasks}
+                    if _exactly_converged(residuals, tasks, *self.tolerances):
+                        return IKResult(q.copy(), True, residuals, iterations, restarts,
+                                        clock() - t0)
                 if clock() > deadline:
                     break
                 dq = self._step(q, current, mu)
@@ -263,7 +265,8 @@ class IKSolver:
             q = robot.random_configuration(self.rng, base=q_start)
         conf.q = best_q
         conf.update()
-        return _result(tasks, conf, best_q, False, iterations, restarts, t0)
+        return IKResult(best_q.copy(), False, {t.name: t.errors(conf) for t in tasks},
+                        iterations, restarts, clock() - t0)
 
 
 def solve_ik(robot: Robot, targets, q_init: np.ndarray | None = None, **options) -> IKResult:
@@ -278,8 +281,3 @@ def solve_ik(robot: Robot, targets, q_init: np.ndarray | None = None, **options)
     and carries the best residual found.
     """
     return IKSolver(robot, make_targets(robot, targets), **options).solve(q_init)
-
-
-def _result(tasks, conf, q, converged, iterations, restarts, t0) -> IKResult:
-    return IKResult(q.copy(), converged, {t.name: t.errors(conf) for t in tasks}, iterations,
-                    restarts, time.perf_counter() - t0)
