@@ -13,7 +13,7 @@ from wbik.resources import data_dir
 @pytest.mark.parametrize("name, nv, floating", [("ur5", 6, False), ("panda", 7, False),
                                                 ("talos", 38, True), ("g1", 35, True),
                                                 ("solo12", 18, True), ("tiago", 10, False),
-                                                ("planar3", 3, False)])
+                                                ("planar3", 3, False), ("kinova", 6, False)])
 def test_registry_entries_load_with_their_frames_and_postures(robots, name, nv, floating):
     robot = robots(name)
     assert robot.nv == nv and robot.floating_base == floating
