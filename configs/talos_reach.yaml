@@ -16,4 +16,4 @@ tasks:
       relative: true
       position: [0.15, 0.0, 0.10]
   - type: posture
-    weight: 1.0e-4
+    weight: 1.0e-6
