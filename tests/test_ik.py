@@ -106,3 +106,15 @@ def test_ik_over_other_tasks_alignment_and_posture_free(robots):
     result = wbik.solve_ik(robot, [align, pos], tolerance=1e-8, time_budget=0.05)
     assert result.converged
     assert abs(result.residuals[align.name]["error"]) < 1e-8
+
+
+def test_weighted_targets_converge_to_the_same_tolerances(robots):
+    """Weights scale the cost, not the tolerances: a heavy target still stops on time."""
+    robot = robots("panda")
+    T = fk_targets(robot, "panda_hand", 1, seed=9)[0]
+    task = wbik.FrameTask(robot, "panda_hand", position_weight=100.0, orientation_weight=0.01)
+    task.set_target(T)
+    result = wbik.solve_ik(robot, [task], time_budget=0.05)
+    assert result.converged
+    assert result.residuals["panda_hand"]["position_error"] < 1e-6
+    assert result.residuals["panda_hand"]["orientation_error"] < 1e-5

@@ -19,10 +19,14 @@ class Configuration:
     accessor then only reads (the CoM and its Jacobian are computed on first request per tick).
     """
 
-    def __init__(self, robot: Robot, q: np.ndarray | None = None):
+    def __init__(self, robot: Robot, q: np.ndarray | None = None,
+                 frames: list[int] | None = None):
+        """``frames``: when given, only these frame placements are kept up to date (enough
+        for solvers that know which frames their tasks read; saves time on big models)."""
         self.robot = robot
         self.model = robot.model
         self.data = robot.model.createData()
+        self._frames = None if frames is None else sorted(set(frames))
         self._limited = robot.limited_q_index if len(robot.limited_q) else None
         self.q = robot.q0 if q is None else self._checked(q)
         self.update()
@@ -41,7 +45,11 @@ class Configuration:
         if q is not None:
             self.q = self._checked(q)
         pin.computeJointJacobians(self.model, self.data, self.q)  # includes forward kinematics
-        pin.updateFramePlacements(self.model, self.data)
+        if self._frames is None:
+            pin.updateFramePlacements(self.model, self.data)
+        else:
+            for frame in self._frames:
+                pin.updateFramePlacement(self.model, self.data, frame)
         self._com_ready = False
 
     def frame_pose(self, frame_id: int) -> pin.SE3:

@@ -108,7 +108,7 @@ class _Residual:
         self.sqrt_w = sqrt_w
         if np.all(sqrt_w == 1.0):  # unit weights: the weighted residual is the residual
             self.b, self.sqrt_w = self.e, None
-        self.cost = np.inf
+        self.cost = self.squared = np.inf  # weighted cost, and the plain ||e||^2
 
     def evaluate(self, conf, q):
         conf.q = q  # trusted: the solver keeps q finite and of the right size
@@ -117,7 +117,10 @@ class _Residual:
             task.compute(conf, e, J)
         if self.sqrt_w is not None:
             np.multiply(self.sqrt_w, self.e, out=self.b)
-        self.cost = float(self.b @ self.b)
+            self.cost = float(self.b @ self.b)
+            self.squared = float(self.e @ self.e)
+        else:
+            self.cost = self.squared = float(self.e @ self.e)
         return self
 
 
@@ -151,7 +154,7 @@ class IKSolver:
         self.tolerances = (position_tolerance, orientation_tolerance)
         self.time_budget, self.max_restarts = time_budget, max_restarts
         self.rng = np.random.default_rng(seed)
-        self.conf = Configuration(robot)
+        self.conf = Configuration(robot, frames=[f for t in tasks for f in t.frame_ids])
         nv = robot.nv
         self.sqrt_w = np.concatenate([np.sqrt(t.weight) for t in tasks])
         self._sqrt_w_col = self.sqrt_w[:, None]
@@ -180,6 +183,9 @@ class IKSolver:
         self._dposv = scipy.linalg.lapack.dposv
         self._unit_weights = bool(np.all(self.sqrt_w == 1.0))
         self._vector_space = robot.model.nq == nv
+        self._full_box = (self._vector_space and self._has_box and not self._has_wrap
+                          and np.array_equal(qi, np.arange(nv)) and np.array_equal(vi, qi))
+        self._cost_tol = float(np.sum(self._block_tol2))  # below it, test the blocks
 
     def _step(self, q, current, mu):
         """The damped Gauss-Newton step (J^T W J + mu I) dq = -J^T W e inside the box.
@@ -197,11 +203,15 @@ class IKSolver:
         if not self._has_box:
             _, x, info = self._dposv(self._H, self._g)  # H and g are copied, not overwritten
             return np.negative(x, out=x) if info == 0 else None
-        qb = q[self._box_q]
-        np.subtract(self._box_lower, qb, out=self._lo_box)
-        np.subtract(self._box_upper, qb, out=self._hi_box)
-        self._lo[self._box_v] = self._lo_box
-        self._hi[self._box_v] = self._hi_box
+        if self._full_box:  # every coordinate bounded, q and v aligned: no indexing
+            np.subtract(self._box_lower, q, out=self._lo)
+            np.subtract(self._box_upper, q, out=self._hi)
+        else:
+            qb = q[self._box_q]
+            np.subtract(self._box_lower, qb, out=self._lo_box)
+            np.subtract(self._box_upper, qb, out=self._hi_box)
+            self._lo[self._box_v] = self._lo_box
+            self._hi[self._box_v] = self._hi_box
         return self._qp.solve(self._H, self._g, self._lo, self._hi)
 
     def _advance(self, q, dq):
@@ -209,7 +219,9 @@ class IKSolver:
         if self._has_wrap:
             q_new[self._wrap_q] = self._wrap_lower + np.mod(q_new[self._wrap_q]
                                                             - self._wrap_lower, 2 * np.pi)
-        if self._has_box:  # round-off only: dq already respects the box
+        if self._full_box:  # round-off only: dq already respects the box
+            np.minimum(np.maximum(q_new, self._box_lower, out=q_new), self._box_upper, out=q_new)
+        elif self._has_box:
             q_new[self._box_q] = np.minimum(np.maximum(q_new[self._box_q], self._box_lower),
                                             self._box_upper)
         return q_new
@@ -233,7 +245,8 @@ class IKSolver:
                 if current.cost < best_cost:
                     best_q, best_cost = q, current.cost
                 e = current.e
-                if (np.add.reduceat(e * e, self._block_starts) <= self._block_tol2).all():
+                if current.squared <= self._cost_tol and \
+                        (np.add.reduceat(e * e, self._block_starts) <= self._block_tol2).all():
                     conf.q = q  # conf may hold the last (rejected) trial
                     conf.update()
                     residuals = {t.name: t.errors(conf) for t in tasks}

@@ -37,6 +37,13 @@ class DaqpBackend:
         self._cache = {}  # shapes -> (empty A, sense): allocated once per shape
 
     def solve(self, H, g, lb=None, ub=None, C=None, l=None, u=None, E=None, f=None):
+        if C is None and E is None and lb is not None:  # the per-tick case: a box only
+            key = len(g)
+            if key not in self._cache:
+                self._cache[key] = (np.zeros((0, key)), np.zeros(key, dtype=np.intc))
+            A, sense = self._cache[key]
+            x, _, exitflag, _ = self._solve(H, g, A, ub, lb, sense, **self._settings)
+            return x if exitflag > 0 else None
         n = len(g)
         nb = 0 if lb is None else n
         mi = 0 if C is None else len(C)

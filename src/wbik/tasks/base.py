@@ -72,6 +72,12 @@ class Task:
         """
         raise NotImplementedError
 
+    @property
+    def frame_ids(self) -> list[int]:
+        """The frames whose placement the task reads (frame, reference, other)."""
+        return [getattr(self, a) for a in ("frame_id", "reference_id", "other_id")
+                if hasattr(self, a)]
+
     def evaluate(self, conf: Configuration) -> tuple[np.ndarray, np.ndarray]:
         """Residual and Jacobian as new arrays (for tests and scripts, not the hot path)."""
         e = np.zeros(self.dim)
