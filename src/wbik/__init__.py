@@ -15,10 +15,14 @@ from .tasks import (AlignmentTask, ComTask, DampingTask, DistanceTask, FrameTask
 
 __version__ = "0.1.0"
 
-__all__ = ["Robot", "load_robot", "solve_ik", "IKSolver", "IKResult", "Configuration", "Stack", "QP", "WeightedSolver", "HierarchicalSolver",
-           "ClassicalSolver", "Task",
-           "FrameTask", "PositionTask", "OrientationTask", "ComTask", "PostureTask",
-           "DampingTask", "VectorTask", "RelativePositionTask", "RelativeVectorTask",
-           "RelativeFrameTask", "AlignmentTask", "RelativeAlignmentTask", "JointLimitTask",
-           "JointCouplingTask", "DistanceTask", "LookAtTask", "ConfigurationLimit", "VelocityLimit", "WbikError",
-           "UnknownNameError", "ConfigError"]
+__all__ = [
+    "Robot", "load_robot", "Configuration", "Stack", "QP",
+    "WeightedSolver", "HierarchicalSolver", "ClassicalSolver",
+    "solve_ik", "IKSolver", "IKResult",
+    "Task", "FrameTask", "PositionTask", "OrientationTask", "VectorTask",
+    "RelativePositionTask", "RelativeVectorTask", "RelativeFrameTask", "AlignmentTask",
+    "RelativeAlignmentTask", "ComTask", "PostureTask", "DampingTask", "JointLimitTask",
+    "JointCouplingTask", "DistanceTask", "LookAtTask",
+    "ConfigurationLimit", "VelocityLimit",
+    "WbikError", "UnknownNameError", "ConfigError",
+]

@@ -34,7 +34,11 @@ def _user_errors(fn):
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="wbik")
 def main():
-    """Whole-body inverse kinematics: run YAML task stacks on real robots."""
+    """Whole-body inverse kinematics: run YAML task stacks on real robots.
+
+    Exit codes: 0 success, 2 user error (bad config, unknown name), 3 IK not converged
+    (wbik ik), 1 internal error. YAML reference: docs/config.md.
+    """
 
 
 @main.command()
@@ -94,7 +98,8 @@ def run(config, summary_path, duration, dt, out_path, retime, max_acceleration, 
         if progress is not None:
             progress(k, n)
 
-    with _progress(ticks, enabled=not quiet and ticks >= 2000 and sys.stderr.isatty()) as progress:
+    long_run = ticks >= 2000 and sys.stderr.isatty()
+    with _progress(ticks, enabled=not quiet and long_run) as progress:
         record = run_setup(setup, after_tick)
     summary = {"config": str(config), **record.summary(), "notes": setup.notes}
     if out_path:

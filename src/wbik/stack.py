@@ -54,8 +54,10 @@ class Stack:
         # A moving target is set for the end of the tick; the feedback (gain) covers that share
         # of its motion over the tick, the feed-forward the rest: (1 - gain) dt v*.
         self._moving = [(t, rows[t.name], np.sqrt(t.weight) * (1.0 - t.gain)) for t in dense]
-        self._scale_rows = np.concatenate([np.sqrt(t.weight) for t in dense] + [np.zeros(0)])[:, None]
-        self._scale_b = np.concatenate([np.sqrt(t.weight) * t.gain for t in dense] + [np.zeros(0)])
+        sqrt_w = np.concatenate([np.sqrt(t.weight) for t in dense] + [np.zeros(0)])
+        self._scale_rows = sqrt_w[:, None].copy()
+        self._scale_b = sqrt_w * np.concatenate([np.full(t.dim, t.gain) for t in dense]
+                                                + [np.zeros(0)])
         # Diagonal tasks: constant contribution to H's diagonal, residuals scattered into g.
         self._h_diagonal = np.full(nv, float(regularization))
         self._diagonal = []
