@@ -148,7 +148,7 @@ def test_active_limit_holds_and_high_level_no_worse_than_alone(robots):
     active_ticks = 0
     for _ in range(60):
         dq_alone, dq_both = alone.solve(conf, 0.005), both.solve(conf, 0.005)
-        A, b = alone.levels_[0].least_squares()
+        A, b = alone.level_stacks[0].least_squares()
         assert np.sum((A @ dq_both + b) ** 2) <= np.sum((A @ dq_alone + b) ** 2) + 1e-12
         active_ticks += v4 in both.levels()[1].active
         conf.integrate(dq_both)

@@ -66,7 +66,7 @@ class ClassicalSolver:
     def __init__(self, stack: Stack, damping: float = 1e-6):
         self.stack = stack
         self.damping = float(damping)
-        self.levels = [Stack(stack.nv, [t for t in stack.tasks if t.priority == p])
+        self.level_stacks = [Stack(stack.nv, [t for t in stack.tasks if t.priority == p])
                        for p in stack.priorities]
         self._lb, self._ub = np.zeros(stack.nv), np.zeros(stack.nv)
         self.report = StepReport()
@@ -76,7 +76,7 @@ class ClassicalSolver:
         check_dt(dt)
         t0 = time.perf_counter()
         systems = []
-        for level in self.levels:
+        for level in self.level_stacks:
             level.build(conf, dt)
             A, b = level.least_squares()
             systems.append((A, -b))

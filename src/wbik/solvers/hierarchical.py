@@ -53,7 +53,7 @@ class HierarchicalSolver:
         self.stack = stack
         self.priorities = stack.priorities
         last = len(self.priorities) - 1
-        self.levels_ = [Stack(stack.nv, [t for t in stack.tasks if t.priority == p],
+        self.level_stacks = [Stack(stack.nv, [t for t in stack.tasks if t.priority == p],
                               regularization=stack.regularization if k == last else
                               max(stack.regularization, UPPER_LEVEL_REGULARIZATION))
                         for k, p in enumerate(self.priorities)]
@@ -90,7 +90,7 @@ class HierarchicalSolver:
         self.stack.bounds(conf, dt, self._lb, self._ub)
         dq, kept = None, []  # kept: rows of the levels solved so far
         trace = self._trace = []
-        for k, level in enumerate(self.levels_):
+        for k, level in enumerate(self.level_stacks):
             qp = level.build(conf, dt)
             try:
                 sol = self._solve_level(qp, np.vstack(kept) if kept else None, dq)
@@ -103,7 +103,7 @@ class HierarchicalSolver:
                 continue
             dq = sol
             trace.append(("solved", dq))
-            if k < len(self.levels_) - 1:
+            if k < len(self.level_stacks) - 1:
                 A = level.least_squares()[0]
                 kept.append(A[np.any(A != 0, axis=1)])  # zero rows (weight 0) constrain nothing
         report = self.report
@@ -121,7 +121,7 @@ class HierarchicalSolver:
         """Per level of the last solve: residual at the returned step, bounds active at the
         level's own solution, slack (how much it moved the rows of the levels above: zero up
         to solver tolerance when the hierarchy holds), freedom left to it, status."""
-        systems = [lvl.least_squares() for lvl in self.levels_]
+        systems = [lvl.least_squares() for lvl in self.level_stacks]
         out, rank = [], 0
         for k, (p, (A, b)) in enumerate(zip(self.priorities, systems)):
             status, x_k = self._trace[k] if k < len(self._trace) else ("skipped", None)
