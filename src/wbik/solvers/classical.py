@@ -20,17 +20,20 @@ from .weighted import check_dt
 def damped_pinv(J: np.ndarray, damping: float = 0.0, rcond: float = 1e-12) -> np.ndarray:
     """J^T (J J^T + lambda^2 I)^-1, computed by SVD: V diag(s / (s^2 + lambda^2)) U^T.
 
-    With damping 0 it is the Moore-Penrose pseudo-inverse (singular values below
-    rcond * s_max dropped). The SVD form is exact for any shape and rank, where the normal
-    equations would square the condition number.
+    With damping 0 it is the Moore-Penrose pseudo-inverse by SVD (singular values below
+    rcond * s_max dropped): exact for any shape and rank. With damping, J J^T + lambda^2 I
+    (or J^T J + lambda^2 I for a tall J) is well conditioned and a linear solve is exact and
+    several times cheaper than the SVD on small matrices.
     """
-    U, s, Vt = np.linalg.svd(J, full_matrices=False)
+    m, n = J.shape
     if damping > 0:
-        inv = s / (s**2 + damping**2)
-    else:
-        inv = np.zeros_like(s)
-        keep = s > rcond * (s[0] if len(s) else 0.0)
-        inv[keep] = 1.0 / s[keep]
+        if m <= n:
+            return np.linalg.solve(J @ J.T + damping**2 * np.eye(m), J).T
+        return np.linalg.solve(J.T @ J + damping**2 * np.eye(n), J.T)
+    U, s, Vt = np.linalg.svd(J, full_matrices=False)
+    inv = np.zeros_like(s)
+    keep = s > rcond * (s[0] if len(s) else 0.0)
+    inv[keep] = 1.0 / s[keep]
     return (Vt.T * inv) @ U.T
 
 
@@ -53,10 +56,11 @@ def prioritized(levels: list[tuple[np.ndarray, np.ndarray]], damping: float = 0.
     """
     n = levels[0][0].shape[1]
     dq, N = np.zeros(n), np.eye(n)
-    for J, w in levels:
+    for i, (J, w) in enumerate(levels):
         JN = J @ N
         dq = dq + N @ (damped_pinv(JN, damping, rcond) @ (w - J @ dq))
-        N = N - damped_pinv(JN, 0.0, rcond) @ JN
+        if i < len(levels) - 1:  # the last level leaves no null space to anyone
+            N = N - damped_pinv(JN, 0.0, rcond) @ JN
     return dq
 
 
