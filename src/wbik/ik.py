@@ -214,21 +214,23 @@ class IKSolver:
             self._hi[self._box_v] = self._hi_box
         return self._qp.solve(self._H, self._g, self._lo, self._hi)
 
-    def _advance(self, q, dq):
-        q_new = q + dq if self._vector_space else pin.integrate(self.robot.model, q, dq)
+    def _finish(self, q):
+        """The returned q: full-turn joints wrapped into their range (the same pose), and the
+        round-off of the box steps (~1e-10) clipped, so q is inside the limits exactly.
+        During the iterations neither matters: FK is periodic and the box QP sees q."""
+        q = q.copy()
         if self._has_wrap:
-            q_new[self._wrap_q] = self._wrap_lower + np.mod(q_new[self._wrap_q]
-                                                            - self._wrap_lower, 2 * np.pi)
-        if self._full_box:  # round-off only: dq already respects the box
-            np.minimum(np.maximum(q_new, self._box_lower, out=q_new), self._box_upper, out=q_new)
-        elif self._has_box:
-            q_new[self._box_q] = np.minimum(np.maximum(q_new[self._box_q], self._box_lower),
-                                            self._box_upper)
-        return q_new
+            q[self._wrap_q] = self._wrap_lower + np.mod(q[self._wrap_q] - self._wrap_lower,
+                                                        2 * np.pi)
+        if self._has_box:
+            q[self._box_q] = np.minimum(np.maximum(q[self._box_q], self._box_lower),
+                                        self._box_upper)
+        return q
 
     def solve(self, q_init: np.ndarray | None = None) -> IKResult:
         """From q_init (default: the robot's default posture), then random restarts."""
         robot, conf, tasks = self.robot, self.conf, self.tasks
+        model, vector_space, integrate = robot.model, self._vector_space, pin.integrate
         q_start = robot.q0 if q_init is None else conf._checked(q_init)
         current, trial = self._buffers
         clock = time.perf_counter
@@ -247,18 +249,19 @@ class IKSolver:
                 e = current.e
                 if current.squared <= self._cost_tol and \
                         (np.add.reduceat(e * e, self._block_starts) <= self._block_tol2).all():
-                    conf.q = q  # conf may hold the last (rejected) trial
+                    q_done = self._finish(q)
+                    conf.q = q_done  # (conf may hold the last, rejected, trial)
                     conf.update()
                     residuals = {t.name: t.errors(conf) for t in tasks}
                     if _exactly_converged(residuals, tasks, *self.tolerances):
-                        return IKResult(q.copy(), True, residuals, iterations, restarts,
+                        return IKResult(q_done, True, residuals, iterations, restarts,
                                         clock() - t0)
                 if clock() > deadline:
                     break
                 dq = self._step(q, current, mu)
                 if dq is None:
                     break
-                q_new = self._advance(q, dq)
+                q_new = q + dq if vector_space else integrate(model, q, dq)
                 trial.evaluate(conf, q_new)
                 if trial.cost < current.cost:  # accept, trust the linear model more
                     q, current, trial = q_new, trial, current
@@ -276,9 +279,9 @@ class IKSolver:
                 break
             restarts += 1
             q = robot.random_configuration(self.rng, base=q_start)
-        conf.q = best_q
+        conf.q = best_q = self._finish(best_q)
         conf.update()
-        return IKResult(best_q.copy(), False, {t.name: t.errors(conf) for t in tasks},
+        return IKResult(best_q, False, {t.name: t.errors(conf) for t in tasks},
                         iterations, restarts, clock() - t0)
 
 
