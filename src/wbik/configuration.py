@@ -44,12 +44,17 @@ class Configuration:
         """Set q (if given) and recompute the kinematics: the one pass per tick."""
         if q is not None:
             self.q = self._checked(q)
-        pin.computeJointJacobians(self.model, self.data, self.q)  # includes forward kinematics
+        self.update_kinematics()
+
+    def update_kinematics(self) -> None:
+        """The kinematics pass at the current q, which the caller vouches for (no checks)."""
+        model, data = self.model, self.data
+        pin.computeJointJacobians(model, data, self.q)  # includes forward kinematics
         if self._frames is None:
-            pin.updateFramePlacements(self.model, self.data)
+            pin.updateFramePlacements(model, data)
         else:
             for frame in self._frames:
-                pin.updateFramePlacement(self.model, self.data, frame)
+                pin.updateFramePlacement(model, data, frame)
         self._com_ready = False
 
     def frame_pose(self, frame_id: int) -> pin.SE3:

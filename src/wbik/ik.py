@@ -112,7 +112,7 @@ class _Residual:
 
     def evaluate(self, conf, q):
         conf.q = q  # trusted: the solver keeps q finite and of the right size
-        conf.update()
+        conf.update_kinematics()
         for task, e, J in self.views:
             task.compute(conf, e, J)
         if self.sqrt_w is not None:

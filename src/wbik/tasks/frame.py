@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ..configuration import Configuration
+from ..configuration import LOCAL, Configuration
 from ..errors import WbikError
 from ..robot import Robot
 from .base import Task, as_weight
@@ -64,9 +64,11 @@ class FrameTask(Task):
         self.target = conf.frame_pose(self.frame_id).copy()
 
     def compute(self, conf, e, J):
-        error = self.target.actInv(conf.frame_pose(self.frame_id))
+        data = conf.data
+        error = self.target.actInv(data.oMf[self.frame_id])
         e[:] = pin.log6(error).vector
-        np.matmul(pin.Jlog6(error), conf.frame_jacobian(self.frame_id), out=J)
+        np.matmul(pin.Jlog6(error), pin.getFrameJacobian(conf.model, data, self.frame_id, LOCAL),
+                  out=J)
 
     def errors(self, conf):
         pose = conf.frame_pose(self.frame_id)
