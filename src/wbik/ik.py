@@ -174,7 +174,10 @@ class IKSolver:
         self._box_lower, self._box_upper = robot.lower[~turn], robot.upper[~turn]
         self._has_box, self._has_wrap = bool(np.sum(~turn)), bool(np.sum(turn))
         self._lo, self._hi = np.full(nv, -INF), np.full(nv, INF)
-        self._lo_box, self._hi_box = np.zeros(int(np.sum(~turn))), np.zeros(int(np.sum(~turn)))
+        self._q_of_v = np.zeros(nv, dtype=int)  # the q index of each bounded v index
+        self._q_of_v[vi[~turn]] = qi[~turn]
+        self._lower_v, self._upper_v = np.full(nv, -INF), np.full(nv, INF)
+        self._lower_v[vi[~turn]], self._upper_v[vi[~turn]] = self._box_lower, self._box_upper
         self._A = np.zeros((len(self.sqrt_w), nv))
         self._H = np.zeros((nv, nv))
         self._H_diagonal = self._H.reshape(-1)[:: nv + 1]
@@ -206,12 +209,10 @@ class IKSolver:
         if self._full_box:  # every coordinate bounded, q and v aligned: no indexing
             np.subtract(self._box_lower, q, out=self._lo)
             np.subtract(self._box_upper, q, out=self._hi)
-        else:
-            qb = q[self._box_q]
-            np.subtract(self._box_lower, qb, out=self._lo_box)
-            np.subtract(self._box_upper, qb, out=self._hi_box)
-            self._lo[self._box_v] = self._lo_box
-            self._hi[self._box_v] = self._hi_box
+        else:  # q gathered into velocity order; free coordinates keep their +-INF bounds
+            qv = q[self._q_of_v]
+            np.subtract(self._lower_v, qv, out=self._lo)
+            np.subtract(self._upper_v, qv, out=self._hi)
         return self._qp.solve(self._H, self._g, self._lo, self._hi)
 
     def _finish(self, q):
