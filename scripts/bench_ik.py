@@ -27,6 +27,7 @@ import pinocchio as pin
 
 import ik_scenarios as sc
 import wbik
+from peers import add_placo_options, placo_python
 
 HERE = Path(__file__).resolve().parent
 
@@ -88,20 +89,17 @@ def main() -> None:
     parser.add_argument("--robots", nargs="+", default=list(sc.IK_ROBOTS),
                         choices=list(sc.IK_ROBOTS))
     parser.add_argument("--no-pink", action="store_true")
-    parser.add_argument("--no-placo", action="store_true")
-    parser.add_argument("--placo-python", default=str(HERE.parents[1] / "placo-venv" / "bin"
-                                                      / "python"))
+    add_placo_options(parser)
     args = parser.parse_args()
-    use_placo = not args.no_placo and Path(args.placo_python).exists()
-    if not args.no_placo and not use_placo:
-        print(f"PlaCo skipped: no interpreter at {args.placo_python}")
+    placo_exe = placo_python(args)
+    use_placo = placo_exe is not None
     for i, name in enumerate(args.robots):
         poses, qs = sc.make_targets(name, args.n, args.seed)
         sides = {"wbik": lambda: wbik_side(name, poses)}
         if not args.no_pink:
             sides["pink"] = lambda: pink_side(name, poses)
         if use_placo:
-            sides["placo"] = lambda: placo_side(args.placo_python, name, poses, qs)
+            sides["placo"] = lambda: placo_side(placo_exe, name, poses, qs)
         order = list(sides) if i % 2 == 0 else list(reversed(sides))  # alternate the order
         results = {label: sides[label]() for label in order}
         print(f"{name} ({args.n} targets, frame {sc.IK_ROBOTS[name].frame})", flush=True)

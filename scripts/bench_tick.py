@@ -26,6 +26,7 @@ import numpy as np
 import pinocchio as pin
 
 import wbik
+from peers import add_placo_options, placo_python
 import tick_scenarios as ts
 
 HERE = Path(__file__).resolve().parent
@@ -123,17 +124,14 @@ def main() -> None:
                         help="wbik QP back ends to measure (the first is compared to peers)")
     parser.add_argument("--pink-solver", default="daqp")
     parser.add_argument("--no-pink", action="store_true")
-    parser.add_argument("--no-placo", action="store_true")
     parser.add_argument("--hierarchical", action="store_true",
                         help="also time the hierarchical solver (levels: feet and CoM, "
                              "moving frames, posture) and its ratio to the weighted one")
-    parser.add_argument("--placo-python", default=str(HERE.parents[1] / "placo-venv" / "bin"
-                                                      / "python"))
+    add_placo_options(parser)
     args = parser.parse_args()
 
-    use_placo = not args.no_placo and Path(args.placo_python).exists()
-    if not args.no_placo and not use_placo:
-        print(f"PlaCo skipped: no interpreter at {args.placo_python}")
+    placo_exe = placo_python(args)
+    use_placo = placo_exe is not None
     if not args.no_pink:
         sys.path.insert(0, str(HERE))
         from peers.pink_tick import PinkTick
@@ -158,7 +156,7 @@ def main() -> None:
                 pooled[key][1].append(errors)
                 medians[key] = np.median(times)
             if use_placo:  # alternate with a fresh wbik round so both see the same machine
-                p = placo_round(args.placo_python, name, args.ticks, args.warmup)
+                p = placo_round(placo_exe, name, args.ticks, args.warmup)
                 placo.append(p)
                 times, errors = time_ticks(benches[main_key], args.ticks, args.warmup)
                 pooled[main_key][0].append(times)

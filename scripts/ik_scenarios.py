@@ -220,6 +220,21 @@ def converged(p_target: np.ndarray, R_target: np.ndarray, p: np.ndarray, R: np.n
     return 0.5 * (float(np.sum(R_target * R)) - 1.0) > _COS_ROT
 
 
+def tracking_error(p_target: np.ndarray, R_target: np.ndarray, p: np.ndarray,
+                   R: np.ndarray) -> float:
+    """A scalar pose error for the peers' restart rule: |p - p*| + 0.5 |R - R*|_F."""
+    d = p - p_target
+    return float(np.sqrt(d @ d)) + 0.5 * float(np.sum((R - R_target) ** 2)) ** 0.5
+
+
+def stalled(history: list[float], attempt_iterations: int, max_iterations: int, window: int,
+            stall_ratio: float) -> bool:
+    """The peers' restart rule: too many iterations in this attempt, or the last error not
+    below stall_ratio times the best one seen before the last `window` iterations."""
+    return attempt_iterations >= max_iterations or (
+        len(history) > window and history[-1] > stall_ratio * min(history[:-window]))
+
+
 def within_limits(model: pin.Model, q: np.ndarray, tol: float = LIMIT_TOL) -> bool:
     """True when every bounded joint of `model` is inside its limits (up to tol)."""
     lo, hi = model.lowerPositionLimit, model.upperPositionLimit

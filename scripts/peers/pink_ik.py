@@ -139,13 +139,8 @@ class PinkIK:
                 break
             if clock() > deadline or iterations >= max_total:
                 break
-            d = p - p_target
-            error = float(np.sqrt(d @ d)) + 0.5 * float(np.sum((R - R_target) ** 2)) ** 0.5
-            history.append(error)
-            stalled = attempt_iterations >= max_iterations or (
-                len(history) > window and error > stall_ratio * min(history[:-window])
-            )
-            if stalled:
+            history.append(iks.tracking_error(p_target, R_target, p, R))
+            if iks.stalled(history, attempt_iterations, max_iterations, window, stall_ratio):
                 conf.update(self._restart_configuration())
                 restarts += 1
                 attempt_iterations = 0

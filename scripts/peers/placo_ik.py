@@ -41,7 +41,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -54,7 +53,8 @@ import ik_scenarios as iks  # noqa: E402  (sets pin.WITH_COLLISION for pin 3.8)
 import pinocchio as pin  # noqa: E402
 from example_robot_data import robots_loader  # noqa: E402
 
-import placo  # noqa: E402
+import placo  # noqa: E402, F401
+from placo_tick import placo_robot  # noqa: E402  (beside this file)
 
 # Seed of the restart configurations: not the targets' seed (their generating configurations
 # would then be among the restarts).
@@ -85,11 +85,7 @@ class PlacoIK:
         self.frame = spec.frame
 
         loader = robots_loader.loader(spec.robot)
-        share = os.path.normpath(os.path.join(loader.model_path, "..", ".."))
-        paths = [p for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p]
-        if share not in paths:
-            os.environ["ROS_PACKAGE_PATH"] = os.pathsep.join([share, *paths])
-        self.robot = robot = placo.RobotWrapper(loader.df_path, placo.Flags.ignore_collisions)
+        self.robot = robot = placo_robot(loader)
         model = robot.model
 
         # PlaCo's state at the start posture: every joint of the full robot at its q0 (the
@@ -177,13 +173,8 @@ class PlacoIK:
                 break
             if clock() > deadline or iterations >= max_total:
                 break
-            d = p - p_target
-            error = float(np.sqrt(d @ d)) + 0.5 * float(np.sum((R - R_target) ** 2)) ** 0.5
-            history.append(error)
-            stalled = attempt_iterations >= max_iterations or (
-                len(history) > window and error > stall_ratio * min(history[:-window])
-            )
-            if stalled:
+            history.append(iks.tracking_error(p_target, R_target, p, R))
+            if iks.stalled(history, attempt_iterations, max_iterations, window, stall_ratio):
                 self._set_state(self.restarts_pool[self.next_restart % len(self.restarts_pool)])
                 self.next_restart += 1
                 restarts += 1

@@ -49,6 +49,16 @@ import placo  # noqa: E402
 NOT_JOINTS = ("universe", "root_joint")  # names in model.names that are no URDF joint
 
 
+
+def placo_robot(loader):
+    """PlaCo's RobotWrapper of an example-robot-data loader's URDF. Its meshes are
+    package://example-robot-data/... URIs, so the share folder goes on ROS_PACKAGE_PATH."""
+    share = os.path.normpath(os.path.join(loader.model_path, "..", ".."))
+    paths = [p for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p]
+    if share not in paths:
+        os.environ["ROS_PACKAGE_PATH"] = os.pathsep.join([share, *paths])
+    return placo.RobotWrapper(loader.df_path, placo.Flags.ignore_collisions)
+
 class PlacoTick:
     """A scenario set up in PlaCo, stepped one tick at a time."""
 
@@ -59,12 +69,7 @@ class PlacoTick:
         q_ref = ts.start_configuration(sc, ref_model, loader.robot.q0)
         floating = ref_model.joints[1].shortname() == "JointModelFreeFlyer"
 
-        # The URDF's meshes are package://example-robot-data/... URIs.
-        share = os.path.normpath(os.path.join(loader.model_path, "..", ".."))
-        paths = [p for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p]
-        if share not in paths:
-            os.environ["ROS_PACKAGE_PATH"] = os.pathsep.join([share, *paths])
-        self.robot = robot = placo.RobotWrapper(loader.df_path, placo.Flags.ignore_collisions)
+        self.robot = robot = placo_robot(loader)
         model = robot.model
         q = pin.neutral(model)  # PlaCo's model: free flyer + the URDF's joints
         if floating:

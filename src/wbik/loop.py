@@ -15,11 +15,14 @@ SLACK_TOLERANCE = 1e-8  # a level that moved a higher level's rows by more than 
 
 
 def conditioning(task: Task, conf: Configuration) -> tuple[float, float]:
-    """Smallest singular value of the task's Jacobian and sqrt(det(J J^T))."""
+    """Smallest singular value of the task's Jacobian and sqrt(det(J J^T)).
+
+    From the eigenvalues of the small J J^T (dim x dim): a few times cheaper than the SVD of
+    the wide J, and accurate enough to flag a singularity (down to ~1e-8 of the largest).
+    """
     J = task.evaluate(conf)[1]
-    s = np.linalg.svd(J, compute_uv=False)
-    smallest = float(s[-1]) if len(s) == J.shape[0] else 0.0
-    return smallest, float(np.prod(s)) if len(s) == J.shape[0] else 0.0
+    squares = np.maximum(np.linalg.eigvalsh(J @ J.T), 0.0)
+    return float(np.sqrt(squares[0])), float(np.sqrt(np.prod(squares)))
 
 
 @dataclass

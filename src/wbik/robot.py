@@ -116,14 +116,7 @@ class Robot:
 
     def set_joints(self, q: np.ndarray, values: dict[str, float]) -> np.ndarray:
         """A copy of q with the given one-dof joints set (radians or metres)."""
-        q = np.array(q, dtype=float)
-        for joint, value in values.items():
-            j = self.joint_id(joint)
-            if self.model.nqs[j] != 1:
-                raise WbikError(f"joint {joint!r} has {self.model.nqs[j]} coordinates; "
-                                "only one-dof joints can be set by value")
-            q[self.model.idx_qs[j]] = float(value)
-        return q
+        return _set_by_name(self.model, q, values, self.name)
 
     def random_configuration(self, rng: np.random.Generator,
                              base: np.ndarray | None = None) -> np.ndarray:
@@ -265,7 +258,11 @@ def _set_by_name(model: pin.Model, q: np.ndarray, joints: dict, robot: str) -> n
         if not model.existJointName(joint):
             raise UnknownNameError("joint", joint, list(model.names)[1:],
                                    f" of robot {robot!r}")
-        q[model.idx_qs[model.getJointId(joint)]] = float(value)
+        j = model.getJointId(joint)
+        if model.nqs[j] != 1:
+            raise WbikError(f"joint {joint!r} has {model.nqs[j]} coordinates; "
+                            "only one-dof joints can be set by value")
+        q[model.idx_qs[j]] = float(value)
     return q
 
 
