@@ -192,3 +192,15 @@ def test_summary_reports_conditioning_and_levels(tmp_path):
         assert s["tasks"][foot]["max_position_error"] < 1e-6
         assert s["tasks"][foot]["min_singular_value"] > 0
     assert s["levels"][0]["max_residual"] < 1e-9  # feet and CoM exact
+
+
+def test_recorded_conditioning_matches_the_singular_values(robots):
+    from wbik.loop import conditioning
+
+    for name, frame, q in (("talos", "left_hand", None), ("ur5", "tool0", "neutral")):
+        robot = robots(name)
+        conf = wbik.Configuration(robot, robot.posture(q) if q else None)
+        task = wbik.FrameTask(robot, frame)
+        s = np.linalg.svd(task.evaluate(conf)[1], compute_uv=False)
+        smallest, manipulability = conditioning(task, conf)
+        assert abs(smallest - s[-1]) < 1e-7 and abs(manipulability - np.prod(s)) < 1e-7
