@@ -26,6 +26,7 @@ class Configuration:
         self.robot = robot
         self.model = robot.model
         self.data = robot.model.createData()
+        self.oMf = self.data.oMf  # the frame placements (a view kept: each lookup costs)
         self._frames = None if frames is None else sorted(set(frames))
         self._limited = robot.limited_q_index if len(robot.limited_q) else None
         self.q = robot.q0 if q is None else self._checked(q)
@@ -53,13 +54,14 @@ class Configuration:
         if self._frames is None:
             pin.updateFramePlacements(model, data)
         else:
+            update = pin.updateFramePlacement
             for frame in self._frames:
-                pin.updateFramePlacement(model, data, frame)
+                update(model, data, frame)
         self._com_ready = False
 
     def frame_pose(self, frame_id: int) -> pin.SE3:
         """Placement of the frame in the world, T_world_frame (a reference into data)."""
-        return self.data.oMf[frame_id]
+        return self.oMf[frame_id]
 
     def frame_jacobian(self, frame_id: int, reference=LOCAL) -> np.ndarray:
         """6 x nv Jacobian [linear; angular] of the frame, by default in the frame's own axes.

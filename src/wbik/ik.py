@@ -11,6 +11,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+import daqp
 import numpy as np
 import pinocchio as pin
 import scipy.linalg.lapack
@@ -19,7 +20,6 @@ from .configuration import Configuration
 from .errors import WbikError
 from .qp import INF
 from .robot import Robot, as_index
-from .solvers.backends import DaqpBackend
 from .tasks import FrameTask, OrientationTask, PositionTask, RelativeFrameTask, Task
 from .tasks.frame import as_pose
 
@@ -66,33 +66,23 @@ def make_targets(robot: Robot, targets) -> list[Task]:
     return tasks
 
 
-def _blocks(tasks, position_tolerance, orientation_tolerance, tolerance):
-    """(rows, tolerance) pairs: the convergence test on the stacked residual."""
-    out, start = [], 0
+def _tolerances(tasks, position_tolerance, orientation_tolerance, tolerance):
+    """(task name, key of its errors(), tolerance) triples: converged when every one holds.
+
+    Poses are judged on their true position and orientation errors, not on the log6
+    residual, whose linear part is not the position error away from the goal."""
+    out = []
     for t in tasks:
         if isinstance(t, (FrameTask, RelativeFrameTask)):
-            out += [(slice(start, start + 3), position_tolerance),
-                    (slice(start + 3, start + 6), orientation_tolerance)]
+            out += [(t.name, "position_error", position_tolerance),
+                    (t.name, "orientation_error", orientation_tolerance)]
         elif isinstance(t, PositionTask):
-            out.append((slice(start, start + 3), position_tolerance))
+            out.append((t.name, "error", position_tolerance))
         elif isinstance(t, OrientationTask):
-            out.append((slice(start, start + 3), orientation_tolerance))
+            out.append((t.name, "error", orientation_tolerance))
         else:
-            out.append((slice(start, start + t.dim), tolerance))
-        start += t.dim
+            out.append((t.name, "error", tolerance))
     return out
-
-
-def _exactly_converged(residuals, tasks, position_tolerance, orientation_tolerance) -> bool:
-    """The log6 residual's linear part is not the position error far from the goal; check
-    the real errors (``residuals``: each task's errors()) before declaring success."""
-    for t in tasks:
-        if isinstance(t, (FrameTask, RelativeFrameTask)):
-            e = residuals[t.name]
-            if e["position_error"] > position_tolerance or \
-                    e["orientation_error"] > orientation_tolerance:
-                return False
-    return True
 
 
 class _Residual:
@@ -117,10 +107,10 @@ class _Residual:
             task.compute(conf, e, J)
         if self.sqrt_w is not None:
             np.multiply(self.sqrt_w, self.e, out=self.b)
-            self.cost = float(self.b @ self.b)
-            self.squared = float(self.e @ self.e)
-        else:
-            self.cost = self.squared = float(self.e @ self.e)
+            self.cost = self.b.dot(self.b)
+            self.squared = self.e.dot(self.e)
+        else:  # (ndarray.dot: a third of the call cost of @ on small vectors)
+            self.cost = self.squared = self.e.dot(self.e)
         return self
 
 
@@ -151,7 +141,6 @@ class IKSolver:
         if not time_budget > 0:
             raise WbikError(f"time_budget must be > 0 s, got {time_budget}")
         self.robot, self.tasks = robot, list(tasks)
-        self.tolerances = (position_tolerance, orientation_tolerance)
         self.time_budget, self.max_restarts = time_budget, max_restarts
         self.rng = np.random.default_rng(seed)
         self.conf = Configuration(robot, frames=[f for t in tasks for f in t.frame_ids])
@@ -159,9 +148,11 @@ class IKSolver:
         self.sqrt_w = np.concatenate([np.sqrt(t.weight) for t in tasks])
         self._sqrt_w_col = self.sqrt_w[:, None]
         self._buffers = (_Residual(tasks, nv, self.sqrt_w), _Residual(tasks, nv, self.sqrt_w))
-        blocks = _blocks(tasks, position_tolerance, orientation_tolerance, tolerance)
-        self._block_starts = np.array([r.start for r, _ in blocks])
-        self._block_tol2 = np.array([tol for _, tol in blocks]) ** 2
+        self._tolerances = _tolerances(tasks, position_tolerance, orientation_tolerance,
+                                       tolerance)
+        # Below this squared residual the errors are worth checking: the sum of the squared
+        # tolerances, doubled because log6 and the true pose errors differ slightly.
+        self._cost_tol = 2 * sum(tol**2 for _, _, tol in self._tolerances)
         # Joints whose range spans a full turn wrap around (the same pose, and no limit to
         # get stuck on); the others bound each step's QP.
         qi, vi = robot.limited_q, robot.limited_v
@@ -182,13 +173,13 @@ class IKSolver:
         self._H = np.zeros((nv, nv))
         self._H_diagonal = self._H.reshape(-1)[:: nv + 1]
         self._g = np.zeros(nv)
-        self._qp = DaqpBackend()
+        self._daqp = daqp.solve  # called directly: the box QP is the whole step
+        self._no_rows, self._inequalities = np.zeros((0, nv)), np.zeros(nv, dtype=np.intc)
         self._dposv = scipy.linalg.lapack.dposv
         self._unit_weights = bool(np.all(self.sqrt_w == 1.0))
         self._vector_space = robot.model.nq == nv
         self._full_box = (self._vector_space and self._has_box and not self._has_wrap
                           and np.array_equal(qi, np.arange(nv)) and np.array_equal(vi, qi))
-        self._cost_tol = float(np.sum(self._block_tol2))  # below it, test the blocks
 
     def _step(self, q, current, mu):
         """The damped Gauss-Newton step (J^T W J + mu I) dq = -J^T W e inside the box.
@@ -200,9 +191,9 @@ class IKSolver:
         A = current.J
         if not self._unit_weights:
             A = np.multiply(self._sqrt_w_col, A, out=self._A)
-        np.matmul(A.T, A, out=self._H)
+        np.dot(A.T, A, out=self._H)  # np.dot: half the call cost of np.matmul here
         self._H_diagonal += mu
-        np.matmul(A.T, current.b, out=self._g)
+        np.dot(A.T, current.b, out=self._g)
         if not self._has_box:
             _, x, info = self._dposv(self._H, self._g)  # H and g are copied, not overwritten
             return np.negative(x, out=x) if info == 0 else None
@@ -213,7 +204,9 @@ class IKSolver:
             qv = q[self._q_of_v]
             np.subtract(self._lower_v, qv, out=self._lo)
             np.subtract(self._upper_v, qv, out=self._hi)
-        return self._qp.solve(self._H, self._g, self._lo, self._hi)
+        x, _, exitflag, _ = self._daqp(self._H, self._g, self._no_rows, self._hi, self._lo,
+                                       self._inequalities, primal_tol=1e-10)
+        return x if exitflag > 0 else None
 
     def _finish(self, q):
         """The returned q: full-turn joints wrapped into their range (the same pose), and the
@@ -228,9 +221,17 @@ class IKSolver:
                                         self._box_upper)
         return q
 
+    def _residuals(self, q):
+        """The q to return (finished) and each task's errors() there."""
+        q = self._finish(q)
+        conf = self.conf
+        conf.q = q  # (conf may hold the last, rejected, trial)
+        conf.update_kinematics()
+        return q, {t.name: t.errors(conf) for t in self.tasks}
+
     def solve(self, q_init: np.ndarray | None = None) -> IKResult:
         """From q_init (default: the robot's default posture), then random restarts."""
-        robot, conf, tasks = self.robot, self.conf, self.tasks
+        robot, conf = self.robot, self.conf
         model, vector_space, integrate = robot.model, self._vector_space, pin.integrate
         q_start = robot.q0 if q_init is None else conf._checked(q_init)
         current, trial = self._buffers
@@ -247,14 +248,9 @@ class IKSolver:
                 iterations += 1
                 if current.cost < best_cost:
                     best_q, best_cost = q, current.cost
-                e = current.e
-                if current.squared <= self._cost_tol and \
-                        (np.add.reduceat(e * e, self._block_starts) <= self._block_tol2).all():
-                    q_done = self._finish(q)
-                    conf.q = q_done  # (conf may hold the last, rejected, trial)
-                    conf.update()
-                    residuals = {t.name: t.errors(conf) for t in tasks}
-                    if _exactly_converged(residuals, tasks, *self.tolerances):
+                if current.squared <= self._cost_tol:
+                    q_done, residuals = self._residuals(q)
+                    if all(residuals[name][key] <= tol for name, key, tol in self._tolerances):
                         return IKResult(q_done, True, residuals, iterations, restarts,
                                         clock() - t0)
                 if clock() > deadline:
@@ -280,10 +276,8 @@ class IKSolver:
                 break
             restarts += 1
             q = robot.random_configuration(self.rng, base=q_start)
-        conf.q = best_q = self._finish(best_q)
-        conf.update()
-        return IKResult(best_q, False, {t.name: t.errors(conf) for t in tasks},
-                        iterations, restarts, clock() - t0)
+        best_q, residuals = self._residuals(best_q)
+        return IKResult(best_q, False, residuals, iterations, restarts, clock() - t0)
 
 
 def solve_ik(robot: Robot, targets, q_init: np.ndarray | None = None, **options) -> IKResult:

@@ -119,8 +119,8 @@ class Stack:
         for task, rows, scale in self._moving:
             if task.feedforward is not None:  # a moving target: feed its velocity forward
                 b[rows] -= dt * scale * task.feedforward
-        np.matmul(A.T, A, out=qp.H)
-        np.matmul(A.T, b, out=qp.g)
+        np.dot(A.T, A, out=qp.H)  # np.dot: half the call cost of np.matmul on small arrays
+        np.dot(A.T, b, out=qp.g)
         self._H_diag_view += self._h_diagonal
         for task, e, scale, index in self._diagonal:
             task.compute(conf, e, None)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 
@@ -64,17 +66,19 @@ class FrameTask(Task):
         self.target = conf.frame_pose(self.frame_id).copy()
 
     def compute(self, conf, e, J):
-        data = conf.data
-        error = self.target.actInv(data.oMf[self.frame_id])
+        frame = self.frame_id
+        error = self.target.actInv(conf.oMf[frame])
         e[:] = pin.log6(error).vector
-        np.matmul(pin.Jlog6(error), pin.getFrameJacobian(conf.model, data, self.frame_id, LOCAL),
-                  out=J)
+        # np.dot, not np.matmul: for these small matrices its call costs half as much
+        np.dot(pin.Jlog6(error), pin.getFrameJacobian(conf.model, conf.data, frame, LOCAL),
+               out=J)
 
     def errors(self, conf):
-        pose = conf.frame_pose(self.frame_id)
-        return {
-            "error": float(np.linalg.norm(pin.log6(self.target.actInv(pose)).vector)),
-            "position_error": float(np.linalg.norm(pose.translation - self.target.translation)),
-            "orientation_error": float(np.linalg.norm(
-                pin.log3(self.target.rotation.T @ pose.rotation))),
-        }
+        """|log6|, |p - p*| (m) and the angle of R*^T R (rad), all from T*^-1 T: its
+        translation is R*^T (p - p*), of the same norm, and log6's angular part is log3 of
+        its rotation."""
+        error = self.target.actInv(conf.frame_pose(self.frame_id))
+        v, p = pin.log6(error).vector, error.translation
+        w = v[3:]
+        return {"error": math.sqrt(v.dot(v)), "position_error": math.sqrt(p.dot(p)),
+                "orientation_error": math.sqrt(w.dot(w))}
