@@ -1,8 +1,8 @@
 """Converged inverse kinematics: find q that achieves a set of targets to a tolerance.
 
 The seeds' Gauss-Newton iteration on the sum of the targets' squared residuals, damped as
-Levenberg-Marquardt with a damping that follows the residual (lambda = cost + w_bar, large
-far from the goal, vanishing at it), each step a small QP so the joint limits hold exactly.
+Levenberg-Marquardt (the seeds' damped pseudo-inverse, its damping adapted to the steps and
+to the residual), each step a small QP so the joint limits hold exactly.
 Random restarts inside the limits, within a time budget, escape local minima and limits.
 """
 
@@ -114,11 +114,14 @@ class _Residual:
         return self
 
 
-# Levenberg-Marquardt damping schedule (units of the weighted Hessian: a weight 1 per m^2 or
-# rad^2 of residual), and the restart rule: a start is abandoned when STALL_STEPS accepted
-# steps did not reduce the cost STALL_RATIO-fold.
+# Levenberg-Marquardt damping: mu + RESIDUAL_DAMPING * cost, in units of the weighted Hessian
+# (a weight 1 per m^2 or rad^2 of residual). mu follows the steps (down when one is accepted,
+# up when one is rejected); the residual term keeps far-off steps short and vanishes at the
+# goal (one iteration fewer at the median on every benchmark arm). The restart rule: a start
+# is abandoned when STALL_STEPS accepted steps did not reduce the cost STALL_RATIO-fold.
 MU_START, MU_MIN, MU_MAX = 1e-2, 1e-9, 1e3
 MU_DECREASE, MU_INCREASE = 1 / 3, 4.0
+RESIDUAL_DAMPING = 1e-2
 STALL_STEPS, STALL_RATIO = 6, 0.1
 
 
@@ -255,7 +258,7 @@ class IKSolver:
                                         clock() - t0)
                 if clock() > deadline:
                     break
-                dq = self._step(q, current, mu)
+                dq = self._step(q, current, mu + RESIDUAL_DAMPING * current.cost)
                 if dq is None:
                     break
                 q_new = q + dq if vector_space else integrate(model, q, dq)

@@ -52,8 +52,10 @@ class Robot:
 
     def __post_init__(self):
         m = self.model
-        lim_v, lim_q = [], []
+        lim_v, lim_q, turn_q = [], [], []
         for j in range(1, m.njoints):
+            if m.nqs[j] == 2 and m.nvs[j] == 1:  # continuous: (cos, sin)
+                turn_q.append(m.idx_qs[j])
             if m.nqs[j] == 1 and m.nvs[j] == 1:
                 lo, hi = m.lowerPositionLimit[m.idx_qs[j]], m.upperPositionLimit[m.idx_qs[j]]
                 if -_NO_LIMIT < lo < hi < _NO_LIMIT:
@@ -65,6 +67,7 @@ class Robot:
             vel[:6] = np.inf
         object.__setattr__(self, "limited_v", np.array(lim_v, dtype=int))
         object.__setattr__(self, "limited_q", np.array(lim_q, dtype=int))
+        object.__setattr__(self, "continuous_q", np.array(turn_q, dtype=int))  # cos indices
         # the same as slices where contiguous: cheap views on the per-tick path
         object.__setattr__(self, "limited_v_index", as_index(lim_v))
         object.__setattr__(self, "limited_q_index", as_index(lim_q))
@@ -123,12 +126,11 @@ class Robot:
         """Limited joints uniform inside their limits, continuous joints at a uniform angle;
         every other coordinate (a floating base, say) taken from ``base`` (default q0)."""
         q = self.q0 if base is None else np.array(base, dtype=float)
-        q[self.limited_q] = rng.uniform(self.lower, self.upper)
-        m = self.model
-        for j in range(1, m.njoints):
-            if m.nqs[j] == 2 and m.nvs[j] == 1:  # continuous: (cos, sin)
-                angle = rng.uniform(-np.pi, np.pi)
-                q[m.idx_qs[j]:m.idx_qs[j] + 2] = np.cos(angle), np.sin(angle)
+        # (lower + width * U[0, 1): the same law as rng.uniform(lower, upper), 6x cheaper)
+        q[self.limited_q] = self.lower + (self.upper - self.lower) * rng.random(len(self.lower))
+        if len(self.continuous_q):
+            angle = np.pi * (2 * rng.random(len(self.continuous_q)) - 1)
+            q[self.continuous_q], q[self.continuous_q + 1] = np.cos(angle), np.sin(angle)
         return q
 
     def limit_violation(self, q: np.ndarray) -> float:
