@@ -122,7 +122,7 @@ class _Residual:
 MU_START, MU_MIN, MU_MAX = 1e-2, 1e-9, 1e3
 MU_DECREASE, MU_INCREASE = 1 / 3, 4.0
 RESIDUAL_DAMPING = 1e-2
-STALL_STEPS, STALL_RATIO = 6, 0.1
+STALL_STEPS, STALL_RATIO = 5, 0.2
 
 
 class IKSolver:
@@ -263,14 +263,23 @@ class IKSolver:
                     break
                 q_new = q + dq if vector_space else integrate(model, q, dq)
                 trial.evaluate(conf, q_new)
-                if trial.cost < current.cost:  # accept, trust the linear model more
+                full_step = trial.cost < current.cost
+                if not full_step:
+                    # Too long: try half of it before damping more. That costs no QP and keeps
+                    # the Gauss-Newton direction, which more damping turns away from the weak
+                    # directions (near-singular targets crawl for many steps otherwise).
+                    dq *= 0.5
+                    q_new = q + dq if vector_space else integrate(model, q, dq)
+                    trial.evaluate(conf, q_new)
+                if trial.cost < current.cost:  # accept
                     q, current, trial = q_new, trial, current
-                    mu = max(mu * MU_DECREASE, MU_MIN)
+                    if full_step:  # trust the linear model more
+                        mu = max(mu * MU_DECREASE, MU_MIN)
                     history.append(current.cost)
                     if len(history) > STALL_STEPS and \
                             current.cost > STALL_RATIO * history[-1 - STALL_STEPS]:
                         break  # crawling (a local minimum, a limit): a new start is cheaper
-                else:  # reject, damp more
+                else:  # reject even the half step: damp more
                     mu *= MU_INCREASE
                     if mu > MU_MAX:
                         break
