@@ -118,7 +118,8 @@ class _Residual:
 # (a weight 1 per m^2 or rad^2 of residual). mu follows the steps (down when one is accepted,
 # up when one is rejected); the residual term keeps far-off steps short and vanishes at the
 # goal (one iteration fewer at the median on every benchmark arm). The restart rule: a start
-# is abandoned when STALL_STEPS accepted steps did not reduce the cost STALL_RATIO-fold.
+# is abandoned when STALL_STEPS accepted steps did not bring the cost below STALL_RATIO times
+# its value before them.
 MU_START, MU_MIN, MU_MAX = 1e-2, 1e-9, 1e3
 MU_DECREASE, MU_INCREASE = 1 / 3, 4.0
 RESIDUAL_DAMPING = 1e-2
