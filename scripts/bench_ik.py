@@ -44,19 +44,23 @@ def wbik_side(name: str, poses: np.ndarray) -> dict:
     solver = wbik.IKSolver(robot, [task], position_tolerance=sc.SUCCESS_POS,
                            orientation_tolerance=sc.SUCCESS_ROT, time_budget=sc.BUDGET_S)
     data, fid = model.createData(), model.getFrameId(spec.frame)
-    ok, times, iterations = [], [], []
-    clock = time.perf_counter
+    ok, times, iterations, stalled = [], [], [], 0
+    clock, cpu_clock = time.perf_counter, time.thread_time
     for T in poses:
         task.set_target(pin.SE3(T))
-        start = clock()
+        start, cpu_start = clock(), cpu_clock()
         result = solver.solve(q_start)
-        elapsed = clock() - start
+        elapsed, cpu = clock() - start, cpu_clock() - cpu_start
         success = sc.is_success(model, data, fid, T, result.q) and elapsed <= sc.BUDGET_S
         ok.append(success)
         times.append(elapsed)
         iterations.append(result.iterations)
+        # A failure during which this thread was off the CPU for over 1 ms: the machine (this
+        # VM is descheduled for up to ~15 ms at times), not the solver, spent the budget.
+        stalled += not success and elapsed - cpu > 1e-3
     out = sc.summarize(ok, times)
     out["median_iterations"] = float(np.median(iterations))
+    out["failures_off_cpu"] = stalled
     return out
 
 
@@ -78,6 +82,8 @@ def placo_side(python: str, name: str, poses: np.ndarray, qs: np.ndarray) -> dic
 
 def row(label: str, r: dict) -> str:
     extra = f", {r['median_iterations']:.0f} iterations" if "median_iterations" in r else ""
+    if r.get("failures_off_cpu"):
+        extra += f" ({r['failures_off_cpu']} failures off the CPU > 1 ms)"
     return (f"  {label:<6} success {r['success_rate']:6.2f} %   median {r['median_ms']:6.3f} ms"
             f"   mean {r['mean_ms']:6.3f} ms{extra}")
 

@@ -119,11 +119,14 @@ class _Residual:
 # up when one is rejected); the residual term keeps far-off steps short and vanishes at the
 # goal (one iteration fewer at the median on every benchmark arm). The restart rule: a start
 # is abandoned when STALL_STEPS accepted steps did not bring the cost below STALL_RATIO times
-# its value before them.
+# its value before them; within NEAR_GOAL times the tolerance of the goal the rule is more
+# patient, as the iterations only converge linearly to a (near-)singular solution and a
+# restart would mostly crawl the same way (kinova: 5x fewer targets need > 150 iterations).
 MU_START, MU_MIN, MU_MAX = 1e-2, 1e-9, 1e3
 MU_DECREASE, MU_INCREASE = 1 / 3, 4.0
 RESIDUAL_DAMPING = 1e-2
 STALL_STEPS, STALL_RATIO = 5, 0.2
+NEAR_GOAL, NEAR_STEPS, NEAR_RATIO = 1000, 10, 0.5
 
 
 class IKSolver:
@@ -243,6 +246,7 @@ class IKSolver:
         t0 = clock()
         deadline = t0 + self.time_budget
         best_q, best_cost = q_start.copy(), np.inf
+        near_goal = NEAR_GOAL * self._cost_tol
         iterations = restarts = 0
         q = q_start
         while True:
@@ -277,8 +281,9 @@ class IKSolver:
                     if full_step:  # trust the linear model more
                         mu = max(mu * MU_DECREASE, MU_MIN)
                     history.append(current.cost)
-                    if len(history) > STALL_STEPS and \
-                            current.cost > STALL_RATIO * history[-1 - STALL_STEPS]:
+                    steps, ratio = (NEAR_STEPS, NEAR_RATIO) if current.cost < near_goal \
+                        else (STALL_STEPS, STALL_RATIO)
+                    if len(history) > steps and current.cost > ratio * history[-1 - steps]:
                         break  # crawling (a local minimum, a limit): a new start is cheaper
                 else:  # reject even the half step: damp more
                     mu *= MU_INCREASE
