@@ -119,9 +119,10 @@ class _Residual:
 # up when one is rejected); the residual term keeps far-off steps short and vanishes at the
 # goal (one iteration fewer at the median on every benchmark arm). The restart rule: a start
 # is abandoned when STALL_STEPS accepted steps did not bring the cost below STALL_RATIO times
-# its value before them; within NEAR_GOAL times the tolerance of the goal the rule is more
-# patient, as the iterations only converge linearly to a (near-)singular solution and a
-# restart would mostly crawl the same way (kinova: 5x fewer targets need > 150 iterations).
+# its value before them. Within NEAR_GOAL times the tolerance of the goal, and off the joint
+# limits, it is more patient: there the iterations converge only linearly to a near-singular
+# solution, and restarts mostly crawl the same way (kinova: 5x fewer targets need over 150
+# iterations). On a limit, so near the goal, it is a local minimum: no patience.
 MU_START, MU_MIN, MU_MAX = 1e-2, 1e-9, 1e3
 MU_DECREASE, MU_INCREASE = 1 / 3, 4.0
 RESIDUAL_DAMPING = 1e-2
@@ -228,6 +229,13 @@ class IKSolver:
                                         self._box_upper)
         return q
 
+    def _on_a_limit(self, q) -> bool:
+        """Whether a bounded joint sits on one of its limits (to the box QP's tolerance)."""
+        if not self._has_box:
+            return False
+        qb = q[self._box_q]
+        return bool((qb <= self._box_lower + 1e-9).any() or (qb >= self._box_upper - 1e-9).any())
+
     def _residuals(self, q):
         """The q to return (finished) and each task's errors() there."""
         q = self._finish(q)
@@ -281,8 +289,9 @@ class IKSolver:
                     if full_step:  # trust the linear model more
                         mu = max(mu * MU_DECREASE, MU_MIN)
                     history.append(current.cost)
-                    steps, ratio = (NEAR_STEPS, NEAR_RATIO) if current.cost < near_goal \
-                        else (STALL_STEPS, STALL_RATIO)
+                    crawl = current.cost < near_goal and not self._on_a_limit(q)
+                    steps, ratio = (NEAR_STEPS, NEAR_RATIO) if crawl else (STALL_STEPS,
+                                                                           STALL_RATIO)
                     if len(history) > steps and current.cost > ratio * history[-1 - steps]:
                         break  # crawling (a local minimum, a limit): a new start is cheaper
                 else:  # reject even the half step: damp more
