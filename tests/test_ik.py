@@ -40,6 +40,26 @@ def test_random_reachable_poses_converge_inside_limits(robots, name, frame):
             assert np.allclose(np.linalg.norm(result.q.reshape(-1)[[0, 1]]), 1.0)
 
 
+
+@pytest.mark.parametrize("name, frame", [("panda", "panda_hand"),
+                                         ("kinova", "j2s6s200_end_effector")])
+def test_iterations_on_random_poses_stay_few(robots, name, frame):
+    """The damping schedule, line search and restart rule, counted in iterations (not time,
+    so deterministic): 300 random poses from the start posture. Measured: median 9-10, mean
+    13.7-13.8; the schedule before the half-step line search, residual damping and near-goal
+    patience needed a mean of 16.4 (panda) and 19.0 (kinova)."""
+    robot = robots(name) if name != "kinova" else wbik.load_robot("kinova")
+    task = wbik.FrameTask(robot, frame)
+    solver = wbik.IKSolver(robot, [task], time_budget=10.0, max_restarts=100)
+    iterations = []
+    for T in fk_targets(robot, frame, 300, seed=3):
+        task.set_target(T)
+        result = solver.solve()
+        assert result.converged, result.residuals
+        iterations.append(result.iterations)
+    assert np.median(iterations) <= 11
+    assert np.mean(iterations) <= 15.5
+
 def test_solve_ik_accepts_frames_to_poses_and_positions(robots):
     robot = robots("panda")
     T = fk_targets(robot, "panda_hand", 1, seed=3)[0]
