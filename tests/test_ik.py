@@ -60,6 +60,7 @@ def test_iterations_on_random_poses_stay_few(robots, name, frame):
     assert np.median(iterations) <= 11
     assert np.mean(iterations) <= 15.5
 
+
 def test_solve_ik_accepts_frames_to_poses_and_positions(robots):
     robot = robots("panda")
     T = fk_targets(robot, "panda_hand", 1, seed=3)[0]
