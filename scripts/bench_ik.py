@@ -7,6 +7,7 @@ within 5 ms wall time (restarts allowed). Prints success rate, median and mean t
 
     .venv/bin/python scripts/bench_ik.py                 # 1000 targets, wbik + Pink + PlaCo
     .venv/bin/python scripts/bench_ik.py -n 200 --robots panda ur5 --no-placo
+    .venv/bin/python scripts/bench_ik.py --rounds 3      # the sides alternate between rounds
 
 The sides run one after the other per robot, on exactly the same targets (PlaCo, which needs
 pin 3.8, in its own venv given by --placo-python, reading the targets from an .npz).
@@ -80,18 +81,26 @@ def placo_side(python: str, name: str, poses: np.ndarray, qs: np.ndarray) -> dic
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def row(label: str, r: dict) -> str:
-    extra = f", {r['median_iterations']:.0f} iterations" if "median_iterations" in r else ""
-    if r.get("failures_off_cpu"):
-        extra += f" ({r['failures_off_cpu']} failures off the CPU > 1 ms)"
-    return (f"  {label:<6} success {r['success_rate']:6.2f} %   median {r['median_ms']:6.3f} ms"
-            f"   mean {r['mean_ms']:6.3f} ms{extra}")
+def row(label: str, rounds: list[dict]) -> str:
+    """One side's figures, per round (" / " between rounds)."""
+    def each(key, fmt):
+        return " / ".join(format(r[key], fmt) for r in rounds)
+
+    extra = f", {each('median_iterations', '.0f')} iterations" \
+        if "median_iterations" in rounds[0] else ""
+    off_cpu = sum(r.get("failures_off_cpu", 0) for r in rounds)
+    if off_cpu:
+        extra += f" ({off_cpu} failures off the CPU > 1 ms)"
+    return (f"  {label:<6} success {each('success_rate', '6.2f')} %   median "
+            f"{each('median_ms', '6.3f')} ms   mean {each('mean_ms', '6.3f')} ms{extra}")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("-n", type=int, default=sc.N_TARGETS, help="targets per robot")
     parser.add_argument("--seed", type=int, default=sc.SEED)
+    parser.add_argument("--rounds", type=int, default=1,
+                        help="rounds per robot, the sides' order alternating between rounds")
     parser.add_argument("--robots", nargs="+", default=list(sc.IK_ROBOTS),
                         choices=list(sc.IK_ROBOTS))
     parser.add_argument("--no-pink", action="store_true")
@@ -106,12 +115,19 @@ def main() -> None:
             sides["pink"] = lambda: pink_side(name, poses)
         if use_placo:
             sides["placo"] = lambda: placo_side(placo_exe, name, poses, qs)
-        order = list(sides) if i % 2 == 0 else list(reversed(sides))  # alternate the order
-        results = {label: sides[label]() for label in order}
-        print(f"{name} ({args.n} targets, frame {sc.IK_ROBOTS[name].frame})", flush=True)
+        results = {label: [] for label in sides}
+        for k in range(args.rounds):  # the machine drifts: alternate which side goes first
+            for label in (list(sides) if (i + k) % 2 == 0 else list(reversed(sides))):
+                results[label].append(sides[label]())
+        print(f"{name} ({args.n} targets, frame {sc.IK_ROBOTS[name].frame}, "
+              f"{args.rounds} round{'s' * (args.rounds > 1)})", flush=True)
         for label in sides:
             print(row(label, results[label]), flush=True)
-
+        for peer in [label for label in sides if label != "wbik"]:
+            ratios = [w["median_ms"] / p["median_ms"] for w, p in zip(results["wbik"],
+                                                                      results[peer])]
+            print(f"  median ratio wbik / {peer}: "
+                  f"{' / '.join(f'{r:.2f}' for r in ratios)}", flush=True)
 
 if __name__ == "__main__":
     main()
