@@ -130,6 +130,13 @@ STALL_STEPS, STALL_RATIO = 5, 0.2
 NEAR_GOAL, NEAR_STEPS, NEAR_RATIO = 1000, 10, 0.5
 
 
+def _stalled(history, steps, ratio) -> bool:
+    """Whether the last `steps` accepted steps failed to bring the cost below `ratio` times
+    its value before them. (The costs decrease, so a stall over NEAR_STEPS at NEAR_RATIO is
+    one over STALL_STEPS at STALL_RATIO too: the near-goal test is needed only after it.)"""
+    return len(history) > steps and history[-1] > ratio * history[-1 - steps]
+
+
 class IKSolver:
     """Converged IK for a fixed set of target tasks; set their targets, then ``solve``.
 
@@ -289,10 +296,9 @@ class IKSolver:
                     if full_step:  # trust the linear model more
                         mu = max(mu * MU_DECREASE, MU_MIN)
                     history.append(current.cost)
-                    crawl = current.cost < near_goal and not self._on_a_limit(q)
-                    steps, ratio = (NEAR_STEPS, NEAR_RATIO) if crawl else (STALL_STEPS,
-                                                                           STALL_RATIO)
-                    if len(history) > steps and current.cost > ratio * history[-1 - steps]:
+                    if _stalled(history, STALL_STEPS, STALL_RATIO) and (
+                            current.cost >= near_goal or self._on_a_limit(q)
+                            or _stalled(history, NEAR_STEPS, NEAR_RATIO)):
                         break  # crawling (a local minimum, a limit): a new start is cheaper
                 else:  # reject even the half step: damp more
                     mu *= MU_INCREASE
