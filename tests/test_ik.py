@@ -119,6 +119,20 @@ def test_bad_targets_are_clear_errors(robots, target, message):
         wbik.solve_ik(robots("ur5"), target)
 
 
+def test_targets_sharing_a_name_are_an_error(robots):
+    # their residuals are reported by name: one would hide the other
+    robot = robots("ur5")
+    tasks = [wbik.PositionTask(robot, "tool0"), wbik.OrientationTask(robot, "tool0")]
+    with pytest.raises(wbik.WbikError, match="unique; repeated: tool0"):
+        wbik.solve_ik(robot, tasks)
+    tasks[1].name = "tool0 orientation"
+    conf = wbik.Configuration(robot, robot.random_configuration(np.random.default_rng(1)))
+    for task in tasks:
+        task.set_target_from_configuration(conf)
+    result = wbik.solve_ik(robot, tasks)
+    assert result.converged and set(result.residuals) == {"tool0", "tool0 orientation"}
+
+
 def test_ik_over_other_tasks_alignment_and_posture_free(robots):
     robot = robots("panda")
     align = wbik.AlignmentTask(robot, "panda_hand", vector=[0, 0, 1], reference=[0, 0, -1])

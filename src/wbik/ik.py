@@ -21,6 +21,7 @@ from .errors import WbikError
 from .qp import INF
 from .robot import Robot, as_index
 from .tasks import FrameTask, OrientationTask, PositionTask, RelativeFrameTask, Task
+from .tasks.base import check_unique_names
 from .tasks.frame import as_pose
 
 
@@ -148,6 +149,7 @@ class IKSolver:
                  orientation_tolerance: float = 1e-5, tolerance: float = 1e-6,
                  time_budget: float = 0.005, max_restarts: int | None = None, seed: int = 0,
                  limits: bool = True):
+        check_unique_names(tasks)
         for t in tasks:
             if t.selection is not None:
                 raise WbikError(f"task {t.name!r} ({type(t).__name__}) cannot be an IK target")

@@ -18,7 +18,7 @@ import numpy as np
 from .configuration import Configuration
 from .errors import UnknownNameError, WbikError
 from .qp import INF, QP
-from .tasks.base import Task
+from .tasks.base import Task, check_unique_names
 
 
 class Stack:
@@ -26,10 +26,7 @@ class Stack:
 
     def __init__(self, nv: int, tasks: list[Task], constraints: list = (),
                  regularization: float = 1e-9):
-        names = [t.name for t in tasks]
-        if len(set(names)) != len(names):
-            dup = sorted({n for n in names if names.count(n) > 1})
-            raise WbikError(f"task names must be unique; repeated: {', '.join(dup)}")
+        check_unique_names(tasks)
         if not regularization >= 0:
             raise WbikError(f"regularization must be >= 0, got {regularization}")
         self.nv = nv

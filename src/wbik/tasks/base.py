@@ -40,6 +40,15 @@ def as_unit(value, what: str) -> np.ndarray:
     return v / n
 
 
+def check_unique_names(tasks) -> None:
+    """Tasks are reported (errors, residuals) by name: two with one name would hide one."""
+    names = [t.name for t in tasks]
+    if len(set(names)) != len(names):
+        dup = sorted({n for n in names if names.count(n) > 1})
+        raise WbikError(f"task names must be unique; repeated: {', '.join(dup)} "
+                        f"(give each task its own name=...)")
+
+
 class Task:
     """Base class. Subclasses set ``dim`` and implement ``compute(conf, e, J)``.
 
