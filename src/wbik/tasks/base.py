@@ -46,7 +46,7 @@ def check_unique_names(tasks) -> None:
     if len(set(names)) != len(names):
         dup = sorted({n for n in names if names.count(n) > 1})
         raise WbikError(f"task names must be unique; repeated: {', '.join(dup)} "
-                        f"(give each task its own name=...)")
+                        "(give each task its own name)")
 
 
 class Task:
