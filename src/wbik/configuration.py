@@ -29,6 +29,7 @@ class Configuration:
         self.oMf = self.data.oMf  # the frame placements (a view kept: each lookup costs)
         self._frames = None if frames is None else sorted(set(frames))
         self._limited = robot.limited_q_index if len(robot.limited_q) else None
+        self.stamp = 0  # counts kinematics passes: caches of q-dependent results key on it
         self.q = robot.q0 if q is None else self._checked(q)
         self.update()
 
@@ -58,6 +59,7 @@ class Configuration:
             for frame in self._frames:
                 update(model, data, frame)
         self._com_ready = False
+        self.stamp += 1
 
     def frame_pose(self, frame_id: int) -> pin.SE3:
         """Placement of the frame in the world, T_world_frame (a reference into data)."""

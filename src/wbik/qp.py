@@ -10,12 +10,44 @@ INF = 1e20  # a bound at or beyond +-INF is "no bound" for every back end
 
 
 @dataclass
+class ConstraintRows:
+    """The general constraint rows of one tick: ``l <= C dq <= u`` and ``E dq = f``.
+
+    Row counts may change from tick to tick (a collision pair comes within range). Rows whose
+    ``relax`` flag is set may be relaxed by a heavily penalised slack when they cannot all hold
+    (see ``solvers.elastic``); ``labels`` name each row (``constraint/what``) for reports.
+    """
+
+    C: np.ndarray
+    l: np.ndarray
+    u: np.ndarray
+    E: np.ndarray
+    f: np.ndarray
+    relax_inequality: np.ndarray  # bool per row of C
+    relax_equality: np.ndarray  # bool per row of E
+    labels_inequality: list[str] = field(default_factory=list)
+    labels_equality: list[str] = field(default_factory=list)
+
+    @classmethod
+    def empty(cls, nv: int) -> ConstraintRows:
+        none = np.zeros((0, nv))
+        return cls(none, np.zeros(0), np.zeros(0), none, np.zeros(0),
+                   np.zeros(0, dtype=bool), np.zeros(0, dtype=bool))
+
+    def __len__(self) -> int:
+        return len(self.C) + len(self.E)
+
+
+@dataclass
 class QP:
     """The problem of one tick, inspectable and solvable by any QP solver.
 
+        minimise 1/2 dq^T H dq + g^T dq   s.t.   lb <= dq <= ub,  l <= C dq <= u,  E dq = f
+
     Arrays are owned by the stack and overwritten at the next ``build``; copy to keep them.
     ``rows`` maps each task with a dense Jacobian to its rows of A and b; ``diagonal`` maps
-    each identity-selection task (posture, damping) to the velocity indices it weighs.
+    each identity-selection task (posture, damping) to the velocity indices it weighs;
+    ``constraints`` holds the general rows (none when the stack has only boxes).
     """
 
     H: np.ndarray
@@ -26,3 +58,4 @@ class QP:
     b: np.ndarray
     rows: dict[str, slice] = field(default_factory=dict)
     diagonal: dict[str, np.ndarray] = field(default_factory=dict)
+    constraints: ConstraintRows | None = None

@@ -4,11 +4,16 @@ Every tick ``build`` writes each task's residual and Jacobian into preallocated 
 forms the QP over the step dq:
 
     minimise  1/2 dq^T H dq + g^T dq      subject to  lb <= dq <= ub
+                                                      l <= C dq <= u,  E dq = f
     H = sum_i J_i^T W_i J_i + lambda I,   g = sum_i J_i^T W_i (gain_i e_i)
 
 that is ``1/2 ||A dq + b||^2 + lambda/2 ||dq||^2`` with A = sqrt(W) J, b = sqrt(W) gain e.
 Tasks whose Jacobian is a selection of the identity (posture, damping) skip the rows: they add
 their weights to the diagonal of H directly, which on a humanoid removes most of A's rows.
+
+A constraint is rows with a kind: ``rate`` and ``position`` constraints bound the box
+(``bound(conf, dt, lb, ub)``); ``inequality`` constraints give rows ``(C, l, u)`` and
+``equality`` constraints rows ``(E, f)`` (``rows(conf, dt)``), the same for every solver.
 """
 
 from __future__ import annotations
@@ -17,7 +22,7 @@ import numpy as np
 
 from .configuration import Configuration
 from .errors import UnknownNameError, WbikError
-from .qp import INF, QP
+from .qp import INF, QP, ConstraintRows
 from .tasks.base import Task, check_unique_names
 
 
@@ -32,9 +37,16 @@ class Stack:
         self.nv = nv
         self.tasks = list(tasks)
         self.constraints = list(constraints)
+        kinds = {c.kind for c in self.constraints} - {"rate", "position", "inequality",
+                                                       "equality"}
+        if kinds:
+            raise WbikError(f"unknown constraint kind {sorted(kinds)[0]!r}; valid: rate, "
+                            "position, inequality, equality")
         # Rate limits are evaluated first: the position box is clipped into them.
         self._rate = [c for c in constraints if c.kind == "rate"]
-        self._position = [c for c in constraints if c.kind != "rate"]
+        self._position = [c for c in constraints if c.kind == "position"]
+        self._inequality = [c for c in constraints if c.kind == "inequality"]
+        self._equality = [c for c in constraints if c.kind == "equality"]
         self._rate_dt = self._dt = None
         self._rate_lb, self._rate_ub = np.zeros(nv), np.zeros(nv)
         self.regularization = regularization
@@ -105,6 +117,33 @@ class Stack:
         for c in self._position:
             c.bound(conf, dt, lb, ub)
 
+    @property
+    def has_rows(self) -> bool:
+        """Whether any constraint gives general rows (beyond the box)."""
+        return bool(self._inequality or self._equality)
+
+    def constraint_rows(self, conf: Configuration, dt: float) -> ConstraintRows | None:
+        """The general rows of every constraint at conf, stacked (None if there are none)."""
+        if not self.has_rows:
+            return None
+        nv, ineq, eq = self.nv, [], []
+        for c in self._inequality:
+            C, low, up = c.rows(conf, dt)
+            ineq.append((C, low, up, np.full(len(C), c.relaxable), c.labels))
+        for c in self._equality:
+            E, f = c.rows(conf, dt)
+            eq.append((E, f, np.full(len(E), c.relaxable), c.labels))
+        empty = np.zeros((0, nv)), np.zeros(0), np.zeros(0, dtype=bool)
+        return ConstraintRows(
+            np.vstack([r[0] for r in ineq] + [empty[0]]),
+            np.concatenate([r[1] for r in ineq] + [empty[1]]),
+            np.concatenate([r[2] for r in ineq] + [empty[1]]),
+            np.vstack([r[0] for r in eq] + [empty[0]]),
+            np.concatenate([r[1] for r in eq] + [empty[1]]),
+            np.concatenate([r[3] for r in ineq] + [empty[2]]),
+            np.concatenate([r[2] for r in eq] + [empty[2]]),
+            [name for r in ineq for name in r[4]], [name for r in eq for name in r[3]])
+
     def build(self, conf: Configuration, dt: float) -> QP:
         """Evaluate all tasks and constraints at conf (already updated) into the QP."""
         qp, self._dt = self.qp, dt
@@ -126,4 +165,5 @@ class Stack:
             else:
                 qp.g[index] += scale * e
         self.bounds(conf, dt, qp.lb, qp.ub)
+        qp.constraints = self.constraint_rows(conf, dt)
         return qp

@@ -12,6 +12,7 @@ import time
 import numpy as np
 
 from ..configuration import Configuration
+from ..errors import WbikError
 from ..stack import Stack
 from .report import LevelReport, StepReport, active_bounds
 from .weighted import check_dt
@@ -68,6 +69,11 @@ class ClassicalSolver:
     """Priority levels of the stack solved by ``prioritized`` (desired w_i = -gain e_i)."""
 
     def __init__(self, stack: Stack, damping: float = 1e-6):
+        if stack.has_rows:
+            names = [c.name for c in stack.constraints if c.kind in ("inequality", "equality")]
+            raise WbikError(f"the classical solver cannot hold constraint rows "
+                            f"({', '.join(names)}): its closed forms know no inequalities; "
+                            "use the weighted or the hierarchical solver")
         self.stack = stack
         self.damping = float(damping)
         self.level_stacks = [Stack(stack.nv, [t for t in stack.tasks if t.priority == p])

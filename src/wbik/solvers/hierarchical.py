@@ -7,6 +7,11 @@ minimisers of a least-squares cost share A dq, so these equalities are exactly "
 level j achieved" (its optimal set), and dq_{k-1} satisfies them: no level can make the
 tick infeasible. A level whose QP still fails is dropped (reported), the levels above kept.
 Single level: the weighted solver's QP, so the same step.
+
+The general constraint rows (collisions, contacts) hold at every level. When they cannot
+all hold, the first level to meet them relaxes them in elastic mode (``solvers.elastic``);
+the levels below keep the rows widened to that step, so they stay feasible and keep to the
+least violation the level found.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ import scipy.linalg
 from ..configuration import Configuration
 from ..stack import Stack
 from .backends import make_backend
+from .elastic import relax_to, solve_constrained
 from .report import LevelReport, StepReport, active_bounds
 from .weighted import DEFAULT_BACKEND, check_dt, finite
 
@@ -65,51 +71,57 @@ class HierarchicalSolver:
         self._dq = np.zeros(stack.nv)
         self._trace = []  # per level: (status, step after the level)
 
-    def _solve_level(self, qp, E, dq):
-        """Level QP under the box and E dq' = E dq; None if it fails."""
-        lb, ub, solve = self._lb, self._ub, self.backend.solve
+    def _solve_level(self, qp, rows, E, dq):
+        """(step, relaxed rows) of the level QP under the box, the constraint rows and
+        E dq' = E dq; (None, {}) if it fails."""
+        lb, ub, backend = self._lb, self._ub, self.backend
         if E is None:
-            return solve(qp.H, qp.g, lb, ub)
+            return solve_constrained(backend, qp.H, qp.g, lb, ub, rows)
         f = E @ dq
         H = qp.H + EQUALITY_CONDITIONING * (E.T @ E)
         g = qp.g - EQUALITY_CONDITIONING * (E.T @ f)
-        try:
-            sol = solve(H, g, lb, ub, E=E, f=f)
-        except (ValueError, RuntimeError, ArithmeticError):
-            sol = None
+        sol, relaxed = solve_constrained(backend, H, g, lb, ub, rows, E, f)
         if finite(sol):
-            return sol
+            return sol, relaxed
         # Dependent rows (say, more constraints above than joints) can stall the solver:
         # keep an independent subset, which constrains the same steps.
         E = independent_rows(E, self.rank_tolerance)
-        return solve(H, g, lb, ub, E=E, f=E @ dq) if len(E) else solve(H, g, lb, ub)
+        if len(E):
+            return solve_constrained(backend, H, g, lb, ub, rows, E, E @ dq)
+        return solve_constrained(backend, H, g, lb, ub, rows)
 
     def solve(self, conf: Configuration, dt: float) -> np.ndarray:
         check_dt(dt)
         t0 = time.perf_counter()
         self.stack.bounds(conf, dt, self._lb, self._ub)
-        dq, kept = None, []  # kept: rows of the levels solved so far
+        rows = self.stack.constraint_rows(conf, dt)
+        dq, kept, relaxed = None, [], {}  # kept: rows of the levels solved so far
         trace = self._trace = []
         for k, level in enumerate(self.level_stacks):
             qp = level.build(conf, dt)
             try:
-                sol = self._solve_level(qp, np.vstack(kept) if kept else None, dq)
+                sol, level_relaxed = self._solve_level(qp, rows, np.vstack(kept) if kept else
+                                                       None, dq)
             except (ValueError, RuntimeError, ArithmeticError):
-                sol = None
+                sol, level_relaxed = None, {}
             if not finite(sol):
-                trace.append(("failed: level dropped", dq))
+                trace.append(("failed: level dropped", dq, {}))
                 if dq is None:
                     break  # the highest level failed: zero step
                 continue
             dq = sol
-            trace.append(("solved", dq))
+            if level_relaxed:  # the levels below keep to this relaxation, no further
+                rows = relax_to(rows, np.minimum(np.maximum(dq, self._lb), self._ub))
+                relaxed.update(level_relaxed)
+            trace.append(("relaxed" if level_relaxed else "solved", dq, level_relaxed))
             if k < len(self.level_stacks) - 1:
                 A = level.least_squares()[0]
                 kept.append(A[np.any(A != 0, axis=1)])  # zero rows (weight 0) constrain nothing
         report = self.report
+        report.relaxed = relaxed
         if dq is not None:
             self._dq = np.minimum(np.maximum(dq, self._lb), self._ub)
-            report.ok, report.status = True, "solved"
+            report.ok, report.status = True, "relaxed" if relaxed else "solved"
         else:
             self.failures += 1
             self._dq = np.zeros(self.stack.nv)
@@ -124,7 +136,8 @@ class HierarchicalSolver:
         systems = [lvl.least_squares() for lvl in self.level_stacks]
         out, rank = [], 0
         for k, (p, (A, b)) in enumerate(zip(self.priorities, systems)):
-            status, x_k = self._trace[k] if k < len(self._trace) else ("skipped", None)
+            status, x_k, relaxed = (self._trace[k] if k < len(self._trace) else
+                                    ("skipped", None, {}))
             slack, active = 0.0, []
             if x_k is not None:
                 active = active_bounds(x_k, self._lb, self._ub)
@@ -134,6 +147,6 @@ class HierarchicalSolver:
                         slack = max(slack, float(np.max(np.abs(systems[j][0] @ (x_k - x_j)),
                                                         initial=0.0)))
             out.append(LevelReport(p, float(np.linalg.norm(A @ self._dq + b)), active, slack,
-                                   self.stack.nv - rank, status))
+                                   self.stack.nv - rank, status, dict(relaxed)))
             rank = min(self.stack.nv, rank + int(np.linalg.matrix_rank(A)) if len(A) else rank)
         return out

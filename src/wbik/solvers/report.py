@@ -18,6 +18,8 @@ class LevelReport:
     slack: how much solving this level changed what the higher levels had achieved,
         max |A_j (dq_k - dq_j)| over j < k (zero up to round-off when the hierarchy holds).
     freedom: dimensions left to this level by the levels above it.
+    relaxed: constraint rows (by label) that could not all hold and were relaxed, with how
+        far the step violates each (the row's units per tick; metres for a collision pair).
     """
 
     priority: int
@@ -26,6 +28,7 @@ class LevelReport:
     slack: float = 0.0
     freedom: int = -1
     status: str = "solved"
+    relaxed: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass
@@ -35,6 +38,7 @@ class StepReport:
     ok: bool = True
     status: str = "solved"
     solve_time: float = 0.0  # s, building and solving
+    relaxed: dict[str, float] = field(default_factory=dict)  # see LevelReport.relaxed
     levels: list[LevelReport] = field(default_factory=list)
 
 

@@ -11,6 +11,7 @@ from ..configuration import Configuration
 from ..errors import WbikError
 from ..stack import Stack
 from .backends import make_backend
+from .elastic import solve_constrained
 from .report import LevelReport, StepReport, active_bounds
 
 DEFAULT_BACKEND = "daqp"
@@ -28,9 +29,10 @@ def finite(x) -> bool:
 class WeightedSolver:
     """One QP per tick over the step dq (see ``Stack``); bounds always hold on the result.
 
-    Priorities are ignored: every task is weighted against every other. A failed solve (or a
-    non-finite solution) is reported in ``report`` and counted in ``failures`` and yields a
-    zero step, so the caller never receives NaN.
+    Priorities are ignored: every task is weighted against every other. General constraint
+    rows (collisions, contacts) hold too; relaxable rows that cannot all hold are relaxed in
+    elastic mode and reported in ``report.relaxed``. A failed solve is reported in ``report``
+    and counted in ``failures`` and yields a zero step, so the caller never receives NaN.
     """
 
     def __init__(self, stack: Stack, backend: str = DEFAULT_BACKEND, **backend_options):
@@ -45,17 +47,24 @@ class WeightedSolver:
         check_dt(dt)
         t0 = time.perf_counter()
         qp = self.stack.build(conf, dt)
-        try:
-            x = self.backend.solve(qp.H, qp.g, qp.lb, qp.ub)
-        except (ValueError, RuntimeError, ArithmeticError) as exc:  # solver-side breakdown
-            x, status = None, f"failed: {exc}"
-        else:
-            status = "solved" if x is not None else "failed"
         report = self.report
+        if qp.constraints is None:  # the box only: the hot path of most stacks
+            try:
+                x = self.backend.solve(qp.H, qp.g, qp.lb, qp.ub)
+            except (ValueError, RuntimeError, ArithmeticError) as exc:  # solver breakdown
+                x, status = None, f"failed: {exc}"
+            else:
+                status = "solved" if x is not None else "failed"
+            relaxed = {}
+        else:
+            x, relaxed = solve_constrained(self.backend, qp.H, qp.g, qp.lb, qp.ub,
+                                           qp.constraints)
+            status = "solved" if x is not None else "failed: infeasible hard constraints"
+        report.relaxed = relaxed
         if finite(x):
             # Solver tolerances let x creep ~1e-6 past a bound: project onto the box.
             self._dq = np.minimum(np.maximum(x, qp.lb), qp.ub)
-            report.ok, report.status = True, "solved"
+            report.ok, report.status = True, "relaxed" if relaxed else "solved"
         else:
             self.failures += 1
             self._dq = np.zeros(self.stack.nv)
@@ -70,4 +79,4 @@ class WeightedSolver:
         return [LevelReport(min(self.stack.priorities, default=0),
                             float(np.linalg.norm(A @ dq + b)),
                             active_bounds(dq, qp.lb, qp.ub), 0.0, self.stack.nv,
-                            self.report.status)]
+                            self.report.status, dict(self.report.relaxed))]
