@@ -4,6 +4,9 @@ The seeds' Gauss-Newton iteration on the sum of the targets' squared residuals, 
 Levenberg-Marquardt (the seeds' damped pseudo-inverse, its damping adapted to the steps and
 to the residual), each step a small QP so the joint limits hold exactly.
 Random restarts inside the limits, within a time budget, escape local minima and limits.
+With a collision scene, each step also keeps every pair within the influence distance from
+closing more than a fraction of its gap to the safety distance (linearised rows of the same
+QP), and a solution closer than the safety distance is not converged.
 """
 
 from __future__ import annotations
@@ -35,6 +38,9 @@ class IKResult:
     iterations: int = 0
     restarts: int = 0
     time: float = 0.0  # s
+    # smallest pair distance at q with a collision scene (m; None without one, or when no
+    # pair is within the influence distance)
+    min_distance: float | None = None
 
     @property
     def status(self) -> str:
@@ -87,9 +93,11 @@ def _tolerances(tasks, position_tolerance, orientation_tolerance, tolerance):
 
 
 class _Residual:
-    """The stacked residual of the targets, weighted, and its Jacobian at one q (a buffer)."""
+    """The stacked residual of the targets, weighted, and its Jacobian at one q (a buffer);
+    with a collision scene, also the distances of the pairs in range there."""
 
-    def __init__(self, tasks, nv, sqrt_w):
+    def __init__(self, tasks, nv, sqrt_w, scene=None):
+        self.scene, self.distances = scene, None
         m = sum(t.dim for t in tasks)
         self.e, self.J, self.b = np.zeros(m), np.zeros((m, nv)), np.zeros(m)
         self.views, start = [], 0
@@ -106,6 +114,8 @@ class _Residual:
         conf.update_kinematics()
         for task, e, J in self.views:
             task.compute(conf, e, J)
+        if self.scene is not None:
+            self.distances = self.scene.distances(conf)
         if self.sqrt_w is not None:
             np.multiply(self.sqrt_w, self.e, out=self.b)
             self.cost = self.b.dot(self.b)
@@ -129,6 +139,10 @@ MU_DECREASE, MU_INCREASE = 1 / 3, 4.0
 RESIDUAL_DAMPING = 1e-2
 STALL_STEPS, STALL_RATIO = 5, 0.2
 NEAR_GOAL, NEAR_STEPS, NEAR_RATIO = 1000, 10, 0.5
+# With collisions, a step may close a pair by at most this fraction of its gap to the safety
+# distance (the rows are linear, the distance is not: the full gap would overshoot).
+COLLISION_STEP_FRACTION = 0.5
+COLLISION_TOLERANCE = 1e-4  # m: a solution this far inside the safety distance is rejected
 
 
 def _stalled(history, steps, ratio) -> bool:
@@ -148,7 +162,7 @@ class IKSolver:
     def __init__(self, robot: Robot, tasks: list[Task], *, position_tolerance: float = 1e-6,
                  orientation_tolerance: float = 1e-5, tolerance: float = 1e-6,
                  time_budget: float = 0.005, max_restarts: int | None = None, seed: int = 0,
-                 limits: bool = True):
+                 limits: bool = True, collisions=None):
         check_unique_names(tasks)
         for t in tasks:
             if t.selection is not None:
@@ -164,7 +178,9 @@ class IKSolver:
         nv = robot.nv
         self.sqrt_w = np.concatenate([np.sqrt(t.weight) for t in tasks])
         self._sqrt_w_col = self.sqrt_w[:, None]
-        self._buffers = (_Residual(tasks, nv, self.sqrt_w), _Residual(tasks, nv, self.sqrt_w))
+        self.scene = collisions
+        self._buffers = (_Residual(tasks, nv, self.sqrt_w, collisions),
+                         _Residual(tasks, nv, self.sqrt_w, collisions))
         self._tolerances = _tolerances(tasks, position_tolerance, orientation_tolerance,
                                        tolerance)
         # Below this squared residual the errors are worth checking: the sum of the squared
@@ -211,6 +227,9 @@ class IKSolver:
         np.dot(A.T, A, out=self._H)  # np.dot: half the call cost of np.matmul here
         self._H_diagonal += mu
         np.dot(A.T, current.b, out=self._g)
+        rows = current.distances
+        if rows is not None and len(rows):
+            return self._step_with_rows(q, rows)
         if not self._has_box:
             _, x, info = self._dposv(self._H, self._g)  # H and g are copied, not overwritten
             return np.negative(x, out=x) if info == 0 else None
@@ -224,6 +243,28 @@ class IKSolver:
         x, _, exitflag, _ = self._daqp(self._H, self._g, self._no_rows, self._hi, self._lo,
                                        self._inequalities, primal_tol=1e-10)
         return x if exitflag > 0 else None
+
+    def _step_with_rows(self, q, D):
+        """The step under the box and rows @ dq >= -fraction (d - d_s) for the pairs in range
+        (H and g as built by ``_step``)."""
+        qv = q[self._q_of_v]
+        nv = len(qv)
+        lower = np.concatenate([self._lower_v - qv,
+                                -COLLISION_STEP_FRACTION * (D.d - self.scene.safety_distance)])
+        upper = np.concatenate([self._upper_v - qv, np.full(len(D), INF)])
+        x, _, exitflag, _ = self._daqp(self._H, self._g, D.rows, upper, lower,
+                                       np.zeros(nv + len(D), dtype=np.intc), primal_tol=1e-10)
+        return x if exitflag > 0 else None
+
+    def _clear(self, q) -> tuple[bool, float | None]:
+        """Whether q keeps every pair at the safety distance (and the smallest distance)."""
+        if self.scene is None:
+            return True, None
+        D = self.scene.distances(self.conf)  # conf is at q (see _residuals)
+        if not len(D):
+            return True, None
+        d = float(np.min(D.d))
+        return d >= self.scene.safety_distance - COLLISION_TOLERANCE, d
 
     def _finish(self, q):
         """The returned q: full-turn joints wrapped into their range (the same pose), and the
@@ -276,8 +317,11 @@ class IKSolver:
                 if current.squared <= self._cost_tol:
                     q_done, residuals = self._residuals(q)
                     if all(residuals[name][key] <= tol for name, key, tol in self._tolerances):
-                        return IKResult(q_done, True, residuals, iterations, restarts,
-                                        clock() - t0)
+                        clear, d = self._clear(q_done)
+                        if clear:
+                            return IKResult(q_done, True, residuals, iterations, restarts,
+                                            clock() - t0, d)
+                        break  # on target but in collision: a new start
                 if clock() > deadline:
                     break
                 dq = self._step(q, current, mu + RESIDUAL_DAMPING * current.cost)
@@ -312,7 +356,8 @@ class IKSolver:
             restarts += 1
             q = robot.random_configuration(self.rng, base=q_start)
         best_q, residuals = self._residuals(best_q)
-        return IKResult(best_q, False, residuals, iterations, restarts, clock() - t0)
+        return IKResult(best_q, False, residuals, iterations, restarts, clock() - t0,
+                        self._clear(best_q)[1])
 
 
 def solve_ik(robot: Robot, targets, q_init: np.ndarray | None = None, **options) -> IKResult:
@@ -323,7 +368,8 @@ def solve_ik(robot: Robot, targets, q_init: np.ndarray | None = None, **options)
     random inside their limits and keep the floating base of q_init. Options (IKSolver):
     position_tolerance (m, 1e-6), orientation_tolerance (rad, 1e-5), tolerance (other tasks'
     units, 1e-6), time_budget (s, 0.005), max_restarts (None: until the budget), seed,
-    limits (True). Never raises for an unreachable target: the result says "not converged"
+    limits (True), collisions (a CollisionScene: no pair may end closer than its safety
+    distance; default None). Never raises for an unreachable target: the result says "not converged"
     and carries the best residual found.
     """
     return IKSolver(robot, make_targets(robot, targets), **options).solve(q_init)

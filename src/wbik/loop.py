@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -26,6 +25,47 @@ def conditioning(task: Task, conf: Configuration) -> tuple[float, float]:
 
 
 @dataclass
+class CollisionLog:
+    """Per recorded q (the start included): the smallest distance over the pairs within the
+    influence distance (NaN when none is) and its pair; per tick: the collision rows the
+    step held at their bound."""
+
+    pairs: int
+    safety_distance: float
+    influence_distance: float
+    min_distance: list[float] = field(default_factory=list)
+    min_pair: list[str] = field(default_factory=list)
+    active_rows: list[int] = field(default_factory=list)
+    step_fractions: list[float] = field(default_factory=list)  # 1: the full step was taken
+
+    def record(self, scene, conf: Configuration) -> None:
+        D = scene.distances(conf)
+        k = int(np.argmin(D.d)) if len(D) else -1
+        self.min_distance.append(float(D.d[k]) if k >= 0 else float("nan"))
+        self.min_pair.append(scene.pair_names[D.pair[k]] if k >= 0 else "")
+
+    def summary(self, dt: float, relaxed: list[dict[str, float]]) -> dict:
+        d = np.array(self.min_distance)
+        known = np.flatnonzero(~np.isnan(d))
+        at = int(known[np.argmin(d[known])]) if len(known) else None
+        return {
+            "pairs": self.pairs,
+            "safety_distance": self.safety_distance,
+            "influence_distance": self.influence_distance,
+            # over the run's q (the start included; tick 0 is the start); None: no pair ever
+            # came within the influence distance
+            "min_distance": None if at is None else float(d[at]),
+            "min_pair": None if at is None else self.min_pair[at],
+            "min_tick": at,
+            "min_time": None if at is None else at * dt,
+            "ticks_active": sum(n > 0 for n in self.active_rows),
+            "ticks_shortened": sum(f < 1 for f in self.step_fractions),
+            "ticks_relaxed": sum(bool(r) for r in relaxed),
+            "max_relaxation": max((v for r in relaxed for v in r.values()), default=0.0),
+        }
+
+
+@dataclass
 class RunRecord:
     """What a run did: time, q per tick, each task's error norms, solve times, violations."""
 
@@ -44,6 +84,9 @@ class RunRecord:
     singular: dict[str, list[float]] = field(default_factory=dict)
     manipulability: dict[str, list[float]] = field(default_factory=dict)
     levels: list[dict] = field(default_factory=list)  # per tick: per level residual, slack
+    relaxed: list[dict[str, float]] = field(default_factory=list)  # per tick: row -> amount
+    # collisions (None when no pair is watched): the scene's distances at each recorded q
+    collision: CollisionLog | None = None
 
     @property
     def ticks(self) -> int:
@@ -67,9 +110,11 @@ class RunRecord:
         for k, first in enumerate(self.levels[0] if self.levels else []):
             residuals = [tick[k]["residual"] for tick in self.levels]
             slacks = [tick[k]["slack"] for tick in self.levels]
+            relaxed = [tick[k].get("relaxed", {}) for tick in self.levels]
             levels.append({"priority": first["priority"], "final_residual": residuals[-1],
                            "max_residual": max(residuals), "max_slack": max(slacks),
-                           "ticks_with_slack": sum(s > SLACK_TOLERANCE for s in slacks)})
+                           "ticks_with_slack": sum(s > SLACK_TOLERANCE for s in slacks),
+                           "ticks_relaxed": sum(bool(r) for r in relaxed)})
         return {
             "robot": self.robot,
             "nq": self.nq,
@@ -89,19 +134,26 @@ class RunRecord:
             "levels": levels,
             "ticks_with_slack": sum(any(lv["slack"] > SLACK_TOLERANCE for lv in tick)
                                     for tick in self.levels),
+            # constraint rows that could not all hold: per tick, each row's violation
+            "ticks_relaxed": sum(bool(r) for r in self.relaxed),
+            "relaxed": [{"tick": k + 1, "time": (k + 1) * self.dt, "rows": r}
+                        for k, r in enumerate(self.relaxed) if r],
+            "collision": None if self.collision is None else
+            self.collision.summary(self.dt, self.relaxed),
         }
 
 
 def run(solver, conf: Configuration, dt: float, duration: float,
         on_tick: Callable[[float, Configuration], None] | None = None,
         progress: Callable[[int, int], None] | None = None,
-        monitors: list[Task] = ()) -> RunRecord:
+        monitors: list[Task] = (), scene=None) -> RunRecord:
     """Tick for ``duration`` seconds: ``on_tick(t, conf)`` may move targets before each solve.
 
     ``solver`` is any of wbik.solvers (weighted, hierarchical, classical). Recorded after each
     tick (what the tick achieved): every task's error (and each monitor's: tasks reported but
     not solved for), its Jacobian's conditioning, and the solver's per-level residuals and
-    slack.
+    slack, the constraint rows it had to relax, and (with a collision ``scene``, by default
+    the one of the stack's collision constraint) the smallest pair distance.
     """
     robot = conf.robot
     ticks = max(1, int(round(duration / dt)))
@@ -113,12 +165,23 @@ def run(solver, conf: Configuration, dt: float, duration: float,
     dense = [t for t in tasks if t.selection is None]  # identity selections: all s = 1
     rec.singular = {t.name: [] for t in dense}
     rec.manipulability = {t.name: [] for t in dense}
+    avoidance = [c for c in solver.stack.constraints if hasattr(c, "active_rows")]
+    if scene is None and avoidance:
+        scene = avoidance[0].scene
+    if scene is not None:
+        rec.collision = CollisionLog(len(scene.pairs), scene.safety_distance,
+                                     scene.influence_distance)
+        rec.collision.record(scene, conf)
     for k in range(1, ticks + 1):
         t = k * dt
         if on_tick is not None:
             on_tick(t, conf)
         dq = solver.solve(conf, dt)
         rec.solve_times.append(solver.report.solve_time)
+        rec.relaxed.append(dict(solver.report.relaxed))
+        if rec.collision is not None:
+            rec.collision.active_rows.append(sum(c.active_rows(dq) for c in avoidance))
+            rec.collision.step_fractions.append(solver.report.step_fraction)
         conf.integrate(dq)
         rec.times.append(t)
         rec.q.append(conf.q.copy())
@@ -130,8 +193,10 @@ def run(solver, conf: Configuration, dt: float, duration: float,
             smallest, manipulability = conditioning(task, conf)
             rec.singular[task.name].append(smallest)
             rec.manipulability[task.name].append(manipulability)
-        rec.levels.append([{"priority": lv.priority, "residual": lv.residual, "slack": lv.slack}
-                           for lv in solver.levels()])
+        if rec.collision is not None:
+            rec.collision.record(scene, conf)  # (cached: the next tick's rows reuse it)
+        rec.levels.append([{"priority": lv.priority, "residual": lv.residual, "slack": lv.slack,
+                            "relaxed": lv.relaxed} for lv in solver.levels()])
         if progress is not None:
             progress(k, ticks)
     rec.failures = solver.failures
@@ -141,4 +206,5 @@ def run(solver, conf: Configuration, dt: float, duration: float,
 def run_setup(setup, progress: Callable[[int, int], None] | None = None) -> RunRecord:
     """Run a Setup built from a task-stack file: its motions move the targets each tick."""
     return run(setup.solver, setup.configuration, setup.dt, setup.duration,
-               on_tick=setup.on_tick, progress=progress, monitors=setup.monitors)
+               on_tick=setup.on_tick, progress=progress, monitors=setup.monitors,
+               scene=setup.scene)

@@ -31,7 +31,9 @@ def coordinate_names(robot: Robot) -> list[str]:
 
 def write_trajectory(record: RunRecord, robot: Robot, path: str | Path,
                      times: np.ndarray | None = None, qs: np.ndarray | None = None) -> None:
-    """Time, q by joint name and each task's error per tick, to .csv or .npz.
+    """Time, q by joint name, each task's error per tick and, when collisions are watched,
+    ``collision.min_distance`` (m; NaN when no pair is within the influence distance), to
+    .csv or .npz.
 
     ``times``/``qs`` replace the run's own (a re-timed trajectory); task errors are then
     left out, since they belong to the run's ticks.
@@ -44,6 +46,8 @@ def write_trajectory(record: RunRecord, robot: Robot, path: str | Path,
         qs = np.array(record.q)
         errors = {f"error.{task}.{metric}": np.array([np.nan, *values])
                   for task, metrics in record.errors.items() for metric, values in metrics.items()}
+        if record.collision is not None:
+            errors["collision.min_distance"] = np.array(record.collision.min_distance)
     else:
         errors = {}
     columns = {"time": np.asarray(times)}
@@ -69,7 +73,9 @@ def plot(record: RunRecord, robot: Robot, path: str | Path) -> None:
 
     t = np.array(record.times)
     qs = np.array(record.q)[1:]
-    fig, (ax_err, ax_q) = plt.subplots(2, 1, figsize=(9, 7), sharex=True)
+    log = record.collision
+    fig, axes = plt.subplots(3 if log else 2, 1, figsize=(9, 10 if log else 7), sharex=True)
+    ax_err, ax_q = axes[:2]
     for task, metrics in record.errors.items():
         for metric, values in metrics.items():
             label = task if metric == "error" else f"{task} ({metric.removesuffix('_error')})"
@@ -85,7 +91,16 @@ def plot(record: RunRecord, robot: Robot, path: str | Path) -> None:
     ax_q.axhline(1.0, color="k", lw=1)
     ax_q.set_ylim(-0.05, 1.05)
     ax_q.set_ylabel("joint position in its range\n(0 = lower, 1 = upper limit)")
-    ax_q.set_xlabel("time (s)")
+    if log:
+        ax_d = axes[2]
+        ax_d.plot(t, log.min_distance[1:], label="smallest pair distance")
+        ax_d.axhline(log.safety_distance, color="r", lw=1, label="safety distance d_s")
+        ax_d.axhline(log.influence_distance, color="0.5", lw=1, ls="--",
+                     label="influence distance d_i")
+        ax_d.set_ylabel("distance (m)\n(gaps: no pair within d_i)")
+        ax_d.legend(fontsize=7)
+        ax_d.grid(True, alpha=0.3)
+    axes[-1].set_xlabel("time (s)")
     fig.suptitle(f"{record.robot}: {record.ticks} ticks of {record.dt * 1e3:g} ms")
     fig.tight_layout()
     fig.savefig(path, dpi=100)

@@ -40,7 +40,7 @@ class Stack:
         kinds = {c.kind for c in self.constraints} - {"rate", "position", "inequality",
                                                        "equality"}
         if kinds:
-            raise WbikError(f"unknown constraint kind {sorted(kinds)[0]!r}; valid: rate, "
+            raise WbikError(f"unknown constraint kind {min(kinds)!r}; valid: rate, "
                             "position, inequality, equality")
         # Rate limits are evaluated first: the position box is clipped into them.
         self._rate = [c for c in constraints if c.kind == "rate"]
@@ -143,6 +143,15 @@ class Stack:
             np.concatenate([r[3] for r in ineq] + [empty[2]]),
             np.concatenate([r[2] for r in eq] + [empty[2]]),
             [name for r in ineq for name in r[4]], [name for r in eq for name in r[3]])
+
+    def limit_step(self, conf: Configuration, dq: np.ndarray) -> float:
+        """The fraction of the step dq that the constraints allow once it is taken (1 when
+        none checks the step's end: only collision avoidance does, see there)."""
+        fraction = 1.0
+        for c in self._inequality:
+            if hasattr(c, "limit_step"):
+                fraction = min(fraction, c.limit_step(conf, dq))
+        return fraction
 
     def build(self, conf: Configuration, dt: float) -> QP:
         """Evaluate all tasks and constraints at conf (already updated) into the QP."""

@@ -8,20 +8,47 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from ..collision.obstacles import Obstacle
+from ..collision.scene import CollisionScene
 from ..configuration import Configuration
 from ..constraints import ConfigurationLimit, VelocityLimit
+from ..constraints.collision import CollisionAvoidance
 from ..errors import WbikError
+from ..motion import (
+    Curve,
+    OnlineMotion,
+    PoseSpace,
+    Segment,
+    TaskMotion,
+    VectorSpace,
+    Waypoints,
+)
+from ..motion.joint import plan_joint_motion
+from ..motion.spaces import JointSpace
 from ..robot import Robot, load_robot
 from ..solvers import ClassicalSolver, HierarchicalSolver, WeightedSolver
 from ..stack import Stack
-from ..tasks import (AlignmentTask, ComTask, DampingTask, DistanceTask, FrameTask,
-                     JointCouplingTask, JointLimitTask, LookAtTask, OrientationTask,
-                     PositionTask, PostureTask, RelativeAlignmentTask, RelativeFrameTask,
-                     RelativePositionTask, RelativeVectorTask, Task, VectorTask)
+from ..tasks import (
+    AlignmentTask,
+    ComTask,
+    DampingTask,
+    DistanceTask,
+    FrameTask,
+    JointCouplingTask,
+    JointLimitTask,
+    LookAtTask,
+    OrientationTask,
+    PositionTask,
+    PostureTask,
+    RelativeAlignmentTask,
+    RelativeFrameTask,
+    RelativePositionTask,
+    RelativeVectorTask,
+    Task,
+    VectorTask,
+)
+from ..tasks.collision import CollisionTask
 from ..tasks.frame import as_rotation
-from ..motion import Curve, OnlineMotion, PoseSpace, Segment, TaskMotion, VectorSpace, Waypoints
-from ..motion.joint import plan_joint_motion
-from ..motion.spaces import JointSpace
 from .load import Source, read_config
 from .schema import StackConfig, Target
 
@@ -40,6 +67,7 @@ class Setup:
     motions: list = field(default_factory=list)  # each: update(t) moves its task's target
     monitors: list[Task] = field(default_factory=list)  # reported, not solved for
     notes: list[str] = field(default_factory=list)  # what a user should know about the run
+    scene: CollisionScene | None = None  # the watched collision pairs, if any
 
     @property
     def tasks(self) -> list[Task]:
@@ -79,9 +107,21 @@ def build_setup(cfg: StackConfig, src: Source) -> Setup:
     q = at(("initial", "joints"), robot.set_joints, q, cfg.initial.joints)
     conf = at(("initial",), Configuration, robot, q)
 
-    tasks, motions = [], []
+    scene, motions = None, []
+    if cfg.collisions is not None:
+        scene, motions = _make_scene(cfg, src, robot, conf, at)
+    tasks = []
     for i, t in enumerate(cfg.tasks):
         path = ("tasks", i)
+        if t.type == "collision":
+            if scene is None:
+                raise src.error(path, "a collision task needs a `collisions` block (the pairs "
+                                      "and obstacles it watches)")
+            common = {"name": t.name} if t.name else {}
+            task = at(path, CollisionTask, scene, t.margin, t.weight, t.gain, t.priority,
+                      **common)
+            tasks.append(task)
+            continue
         task = at(path, _make_task, robot, t)
         at(path + ("target",), _set_target, robot, conf, task, getattr(t, "target", None))
         tasks.append(task)
@@ -100,7 +140,8 @@ def build_setup(cfg: StackConfig, src: Source) -> Setup:
         follow = PostureTask(robot, weight=1.0, name="joint_path")
         follow.set_target_from_configuration(conf)
         monitors, tasks = tasks, [follow]
-        motions = [TaskMotion(follow, segment)]
+        motions = [m for m in motions if isinstance(m.task, Obstacle)]
+        motions.append(TaskMotion(follow, segment))
 
     constraints = []
     if cfg.constraints.velocity_limits.enabled:
@@ -109,17 +150,60 @@ def build_setup(cfg: StackConfig, src: Source) -> Setup:
     if cfg.constraints.joint_limits.enabled:
         constraints.append(at(("constraints", "joint_limits"), ConfigurationLimit, robot,
                               cfg.constraints.joint_limits.margin))
+    if scene is not None and cfg.collisions.hard:
+        constraints.append(at(("collisions", "gain"), CollisionAvoidance, scene,
+                              cfg.collisions.gain))
+        at(("collisions", "gain"), constraints[-1]._check, cfg.dt)  # before the run starts
     stack = at(("tasks",), Stack, robot.nv, tasks, constraints, cfg.solver.regularization)
     sv = cfg.solver
     if sv.type == "classical":
-        solver = ClassicalSolver(stack, sv.damping)
+        solver = at(("solver", "type"), ClassicalSolver, stack, sv.damping)
     elif sv.type == "hierarchical":
         solver = at(("solver", "backend"), HierarchicalSolver, stack, sv.backend,
                     sv.rank_tolerance)
     else:
         solver = at(("solver", "backend"), WeightedSolver, stack, sv.backend)
     return Setup(robot, conf, stack, solver, cfg.dt, cfg.duration, src.path, motions, monitors,
-                 notes)
+                 notes, scene)
+
+
+def _make_scene(cfg: StackConfig, src: Source, robot: Robot, conf: Configuration, at):
+    """The collision scene of the ``collisions`` block, and the motions of its obstacles."""
+    spec = cfg.collisions
+    obstacles, motions = [], []
+    for i, o in enumerate(spec.obstacles):
+        path = ("collisions", "obstacles", i)
+        rotation = at(path, target_rotation, o)
+        pose = pin.SE3(np.eye(3) if rotation is None else rotation, np.array(o.position))
+        file = o.file
+        if file is not None and not Path(file).is_absolute():
+            file = str(Path(src.path).parent / file)  # relative to the YAML file
+        if o.frame is not None:
+            at(path + ("frame",), robot.frame_id, o.frame)
+        obstacle = at(path + ("file",) if o.type == "mesh" else path, Obstacle, o.name, o.type,
+                      pose, size=o.size, radius=o.radius, length=o.length, normal=o.normal,
+                      file=file, scale=o.scale, frame=o.frame)
+        obstacles.append(obstacle)
+        if o.motion is not None:
+            if o.motion.type in ("interpolate", "online"):
+                raise src.error(path + ("motion", "type"), "an obstacle moves along "
+                                "waypoints, a circle or a figure_eight (it has no target)")
+            if o.frame is not None:
+                raise src.error(path + ("motion",), "only world obstacles move; a carried "
+                                                    "obstacle moves with its frame")
+            motions.append(at(path + ("motion",), make_motion, robot, conf, obstacle, o.motion,
+                              cfg.dt))
+    for key in ("include", "exclude"):
+        for j, pair in enumerate(getattr(spec, key)):
+            if any(o.name in pair for o in obstacles):
+                raise src.error(("collisions", key, j), "include/exclude name robot links; "
+                                                        "an obstacle meets every link")
+    scene = at(("collisions",), CollisionScene, robot, obstacles,
+               self_collision=spec.self_collision, safety_distance=spec.safety_distance,
+               influence_distance=spec.influence_distance,
+               include=[tuple(p) for p in spec.include], exclude=[tuple(p) for p in spec.exclude],
+               exact_meshes=spec.exact_meshes)
+    return scene, motions
 
 
 def _make_task(robot: Robot, t) -> Task:
@@ -232,7 +316,7 @@ def _set_target(robot: Robot, conf: Configuration, task: Task, target: Target | 
 
 
 def _space(task: Task):
-    if isinstance(task, (FrameTask, RelativeFrameTask)):
+    if isinstance(task, (FrameTask, RelativeFrameTask, Obstacle)):
         return PoseSpace()
     if isinstance(task, (PositionTask, ComTask, RelativePositionTask, LookAtTask)):
         return VectorSpace()
@@ -268,7 +352,8 @@ def make_motion(robot: Robot, conf: Configuration, task: Task, spec, dt: float):
     stated under ``target`` becomes the goal of interpolate and online motions)."""
     space = _space(task)
     goal = space.copy(task.target)
-    task.set_target_from_configuration(conf)
+    if not isinstance(task, Obstacle):  # an obstacle starts where it is placed
+        task.set_target_from_configuration(conf)
     initial = space.copy(task.target)
     if spec.type == "interpolate":
         path = Segment(space, initial, goal, spec.duration, spec.profile)

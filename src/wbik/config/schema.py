@@ -104,7 +104,7 @@ class OnlineMotionSpec(Strict):
     goals: list[Goal] = []
 
 
-MotionSpec = Annotated[Union[InterpolateMotion, WaypointsMotion, CurveMotion, OnlineMotionSpec],
+MotionSpec = Annotated[InterpolateMotion | WaypointsMotion | CurveMotion | OnlineMotionSpec,
                        Field(discriminator="type")]
 MOTION_TYPES = ("interpolate", "waypoints", "circle", "figure_eight", "online")
 
@@ -239,6 +239,14 @@ class PostureTaskSpec(TaskBase):
     target: Target = Target()
 
 
+class CollisionTaskSpec(TaskBase):
+    """The soft collision penetration over the pairs of the ``collisions`` block."""
+
+    type: Literal["collision"]
+    margin: PositiveFloat = 0.05  # m, at most the influence distance
+    weight: Weight = 1.0
+
+
 class DampingTaskSpec(TaskBase):
     type: Literal["damping"]
     weight: Weight = 1e-6
@@ -248,8 +256,8 @@ TASK_SPECS = (FrameTaskSpec, PositionTaskSpec, OrientationTaskSpec, VectorTaskSp
               RelativePositionTaskSpec, RelativeVectorTaskSpec, RelativeFrameTaskSpec,
               AlignmentTaskSpec, RelativeAlignmentTaskSpec, ComTaskSpec, PostureTaskSpec,
               DampingTaskSpec, JointLimitTaskSpec, JointCouplingTaskSpec, DistanceTaskSpec,
-              LookAtTaskSpec)
-TaskSpec = Annotated[Union[TASK_SPECS], Field(discriminator="type")]
+              LookAtTaskSpec, CollisionTaskSpec)
+TaskSpec = Annotated[TASK_SPECS, Field(discriminator="type")]
 TASK_TYPES = tuple(spec.model_fields["type"].annotation.__args__[0] for spec in TASK_SPECS)
 
 
@@ -288,12 +296,52 @@ class InitialSpec(Strict):
     joints: dict[str, Finite] = {}  # joint values over that posture
 
 
+Positive = Annotated[float, Field(allow_inf_nan=False, gt=0.0)]
+NamePair = Annotated[list[str], Field(min_length=2, max_length=2)]
+
+
+class ObstacleSpec(Strict):
+    """An obstacle: a shape with a pose, in the world or carried by a robot frame."""
+
+    name: str
+    type: Literal["box", "sphere", "cylinder", "capsule", "plane", "mesh"]
+    size: Annotated[list[Positive], Field(min_length=3, max_length=3)] | None = None  # box, m
+    radius: Positive | None = None  # sphere, cylinder, capsule: m
+    length: Positive | None = None  # cylinder, capsule: m, along the shape's z axis
+    normal: Vector3 = [0.0, 0.0, 1.0]  # plane: world axes; the solid side is opposite
+    file: str | None = None  # mesh: path (relative to the YAML file)
+    scale: Positive | Annotated[list[Positive], Field(min_length=3, max_length=3)] = 1.0
+    frame: str | None = None  # carried by this robot frame; pose in its axes
+    position: Vector3 = [0.0, 0.0, 0.0]  # m
+    quat_wxyz: Quaternion | None = None
+    rotation_vector: Vector3 | None = None
+    rpy: Vector3 | None = None
+    motion: MotionSpec | None = None  # the obstacle moves (world obstacles)
+
+
+class CollisionsSpec(Strict):
+    """Collision avoidance: self-collision pairs and obstacles."""
+
+    model_config = ConfigDict(extra="forbid", populate_by_name=True)
+
+    self_collision: bool = Field(True, alias="self")  # watch the robot's own pairs
+    safety_distance: NonNegative = 0.01  # m: d_s, no pair closer
+    influence_distance: Positive = 0.05  # m: d_i > d_s, pairs farther are not constrained
+    gain: Positive = 1.0  # m/s: closing speed allowed at d_i (velocity damper)
+    hard: bool = True  # the damper rows; false: no constraint (a `collision` task's cost)
+    exact_meshes: bool = False  # distances on the meshes instead of their convex hulls
+    include: list[NamePair] = []  # [link_a, link_b] pairs (globs) always watched
+    exclude: list[NamePair] = []  # [link_a, link_b] pairs (globs) never watched
+    obstacles: list[ObstacleSpec] = []
+
+
 class StackConfig(Strict):
-    robot: Union[str, RobotSpec]
+    robot: str | RobotSpec
     initial: InitialSpec = InitialSpec()
     dt: PositiveFloat = 0.005  # s
     duration: PositiveFloat = 2.0  # s
     tasks: Annotated[list[TaskSpec], Field(min_length=1)]
     constraints: ConstraintsSpec = ConstraintsSpec()
+    collisions: CollisionsSpec | None = None  # none: no collision avoidance
     solver: SolverSpec = SolverSpec()
     joint_interpolation: JointInterpolationSpec | None = None

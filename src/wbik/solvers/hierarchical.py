@@ -28,7 +28,6 @@ from .elastic import relax_to, solve_constrained
 from .report import LevelReport, StepReport, active_bounds
 from .weighted import DEFAULT_BACKEND, check_dt, finite
 
-
 # Below the top level the level's own Hessian is nearly singular on the directions that the
 # levels above fix (only lambda acts there), which makes the QP slow and fragile. Adding
 # rho ||E (dq - dq_above)||^2 changes nothing on the feasible set E dq = E dq_above, so the
@@ -122,6 +121,9 @@ class HierarchicalSolver:
         if dq is not None:
             self._dq = np.minimum(np.maximum(dq, self._lb), self._ub)
             report.ok, report.status = True, "relaxed" if relaxed else "solved"
+            if rows is not None:
+                report.step_fraction = self.stack.limit_step(conf, self._dq)
+                self._dq *= report.step_fraction
         else:
             self.failures += 1
             self._dq = np.zeros(self.stack.nv)

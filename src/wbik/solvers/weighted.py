@@ -65,6 +65,9 @@ class WeightedSolver:
             # Solver tolerances let x creep ~1e-6 past a bound: project onto the box.
             self._dq = np.minimum(np.maximum(x, qp.lb), qp.ub)
             report.ok, report.status = True, "relaxed" if relaxed else "solved"
+            if qp.constraints is not None:
+                report.step_fraction = self.stack.limit_step(conf, self._dq)
+                self._dq *= report.step_fraction
         else:
             self.failures += 1
             self._dq = np.zeros(self.stack.nv)

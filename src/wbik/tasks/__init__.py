@@ -2,6 +2,7 @@
 
 from .alignment import AlignmentTask, RelativeAlignmentTask
 from .base import Task
+from .collision import CollisionTask
 from .com import ComTask
 from .damping import DampingTask
 from .distance import DistanceTask
@@ -20,4 +21,4 @@ from .vector import VectorTask
 __all__ = ["Task", "FrameTask", "PositionTask", "OrientationTask", "VectorTask",
            "RelativePositionTask", "RelativeVectorTask", "RelativeFrameTask", "AlignmentTask",
            "RelativeAlignmentTask", "ComTask", "PostureTask", "DampingTask", "JointLimitTask",
-           "JointCouplingTask", "DistanceTask", "LookAtTask"]
+           "JointCouplingTask", "DistanceTask", "LookAtTask", "CollisionTask"]

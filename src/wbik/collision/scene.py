@@ -1,0 +1,229 @@
+"""CollisionScene: the robot's collision geometry, the obstacles, the pairs to watch, and per
+configuration the signed distance, witness points and normal of every pair within the
+influence distance.
+
+Geometry: Coal shapes in a Pinocchio GeometryModel of our own; the robot's meshes as their
+convex hulls by default (Coal builds them: distances several hundred times cheaper than on
+the meshes, and conservative, since a hull contains its mesh), exact meshes on request.
+Per configuration: the geometry placements (one C++ call), a broad phase (Pinocchio's
+dynamic AABB tree with every pair's security margin set to the influence distance), and
+Coal's distance only for the candidate pairs it returns: far-apart pairs cost nearly nothing.
+
+Signs: for a pair (a, b), ``d`` is the signed distance (negative when they overlap), ``n``
+the unit normal from a to b (world axes) for both separated and overlapping shapes, so
+``d_dot = n . (v_b(p_b) - v_a(p_a))`` with the witness points p_a on a and p_b on b.
+The robot geometry is always a; an obstacle is always b.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from ..configuration import Configuration
+from ..errors import UnknownNameError, WbikError
+from ..robot import Robot
+from .obstacles import Obstacle
+from .pairs import collision_geometry, select_pairs
+
+DEFAULT_SAFETY_DISTANCE = 0.01  # m
+DEFAULT_INFLUENCE_DISTANCE = 0.05  # m
+
+
+@dataclass
+class Distances:
+    """The pairs within the influence distance at one configuration (K of them).
+
+    pair: index into ``CollisionScene.pairs``; d: signed distance (m); p_a, p_b: witness
+    points (K x 3, world); n: unit normal from a to b (K x 3, world); rows: the distance's
+    Jacobian dd/dq (K x nv), so that d_dot = rows @ v (+ an obstacle's own motion).
+    approach: the rate (m/s) at which a moving obstacle closes each pair by itself.
+    """
+
+    pair: np.ndarray
+    d: np.ndarray
+    p_a: np.ndarray
+    p_b: np.ndarray
+    n: np.ndarray
+    rows: np.ndarray
+    approach: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.pair)
+
+
+class CollisionScene:
+    """Self-collision pairs of a robot and pairs of robot geometry against obstacles.
+
+    self_collision: watch the robot's own pairs (all pairs minus adjacent links, minus the
+        SRDF's disabled pairs, minus pairs within the safety distance at the default posture,
+        with ``include``/``exclude`` link-name patterns; see ``collision.pairs``).
+    obstacles: Obstacle objects; each is paired with every robot geometry that is not on the
+        link carrying it.
+    """
+
+    def __init__(self, robot: Robot, obstacles: list[Obstacle] = (), *,
+                 self_collision: bool = True,
+                 safety_distance: float = DEFAULT_SAFETY_DISTANCE,
+                 influence_distance: float = DEFAULT_INFLUENCE_DISTANCE,
+                 include=(), exclude=(), exact_meshes: bool = False):
+        if not (np.isfinite(safety_distance) and safety_distance >= 0):
+            raise WbikError(f"safety_distance must be >= 0 m, got {safety_distance}")
+        if not (np.isfinite(influence_distance) and influence_distance > safety_distance):
+            raise WbikError(f"influence_distance ({influence_distance} m) must be greater than "
+                            f"safety_distance ({safety_distance} m)")
+        self.robot, self.model = robot, robot.model
+        self.safety_distance, self.influence_distance = safety_distance, influence_distance
+        self.exact_meshes = exact_meshes
+        geometry = collision_geometry(robot, exact_meshes)
+        self.robot_geometries = len(geometry.geometryObjects)
+        pairs: list[tuple[int, int]] = []
+        self.disabled: dict[tuple[int, int], str] = {}
+        if self_collision:
+            selection = select_pairs(robot, geometry, safety_distance=safety_distance,
+                                     include=include, exclude=exclude)
+            pairs += list(selection.enabled)
+            self.disabled = dict(selection.disabled)
+        elif include or exclude:
+            raise WbikError("include/exclude filter self-collision pairs: set self: true")
+        self.obstacles = list(obstacles)
+        names = [o.name for o in self.obstacles]
+        if len(set(names)) != len(names):
+            raise WbikError(f"obstacle names must be unique, got {names}")
+        self._moving = []  # (obstacle, geometry index)
+        for obstacle in self.obstacles:
+            if obstacle.frame is None:
+                joint, frame = 0, 0
+            else:
+                frame = robot.frame_id(obstacle.frame)
+                joint = self.model.frames[frame].parentJoint
+            # the geometry placement is relative to the carrying joint
+            parent = self.model.frames[frame].placement if obstacle.frame else pin.SE3.Identity()
+            index = geometry.addGeometryObject(pin.GeometryObject(
+                f"obstacle:{obstacle.name}", joint, frame, parent * obstacle.target,
+                obstacle.geometry(exact_meshes)))
+            for i in range(self.robot_geometries):
+                if geometry.geometryObjects[i].parentJoint != joint:
+                    pairs.append((i, index))
+            self._moving.append((obstacle, index, parent, obstacle.version))
+        if not pairs:
+            raise WbikError("no collision pair to watch: the robot has no enabled "
+                            "self-collision pair and there is no obstacle")
+        for a, b in pairs:
+            geometry.addCollisionPair(pin.CollisionPair(a, b))
+        self.geometry, self.pairs = geometry, pairs
+        self.names = [g.name for g in geometry.geometryObjects]
+        self.pair_names = [f"{self.names[a]}/{self.names[b]}" for a, b in pairs]
+        self.geometry_data = pin.GeometryData(geometry)
+        for request in self.geometry_data.collisionRequests:
+            request.security_margin = influence_distance
+        self._broad = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(
+            self.model, geometry, self.geometry_data)
+        self._joint_a = np.array([geometry.geometryObjects[a].parentJoint for a, _ in pairs])
+        self._joint_b = np.array([geometry.geometryObjects[b].parentJoint for _, b in pairs])
+        self._obstacle_of = {index: obstacle for obstacle, index, _, _ in self._moving}
+        # support[j, k] = 1 when velocity k moves joint j (k on the path from the root to j)
+        support = np.zeros((self.model.njoints, self.model.nv))
+        for j in range(1, self.model.njoints):
+            k = j
+            while k > 0:
+                i, n = self.model.idx_vs[k], self.model.nvs[k]
+                support[j, i:i + n] = 1.0
+                k = self.model.parents[k]
+        self._support = support
+        self._cache_key = None
+        self.last: Distances | None = None
+
+    # ---- names ---------------------------------------------------------------------------
+    def pair_index(self, name: str) -> int:
+        """The index of a pair named ``geometry_a/geometry_b``."""
+        if name in self.pair_names:
+            return self.pair_names.index(name)
+        raise UnknownNameError("collision pair", name, self.pair_names)
+
+    def obstacle(self, name: str) -> Obstacle:
+        for o in self.obstacles:
+            if o.name == name:
+                return o
+        raise UnknownNameError("obstacle", name, [o.name for o in self.obstacles])
+
+    def matching_pairs(self, pattern: str) -> list[int]:
+        return [k for k, n in enumerate(self.pair_names) if fnmatch.fnmatch(n, pattern)]
+
+    # ---- per configuration ---------------------------------------------------------------
+    def _place_obstacles(self) -> bool:
+        moved = False
+        for k, (obstacle, index, parent, version) in enumerate(self._moving):
+            if obstacle.version != version:
+                self.geometry.geometryObjects[index].placement = parent * obstacle.target
+                self._moving[k] = (obstacle, index, parent, obstacle.version)
+                moved = True
+        return moved
+
+    def distances(self, conf: Configuration) -> Distances:
+        """The pairs within the influence distance at conf (updated), computed once per
+        configuration and obstacle placement (cached)."""
+        moved = self._place_obstacles()
+        key = (id(conf), conf.stamp)
+        if key == self._cache_key and not moved and self.last is not None:
+            return self.last
+        model, data, geometry, gdata = self.model, conf.data, self.geometry, self.geometry_data
+        pin.updateGeometryPlacements(model, data, geometry, gdata)
+        self._broad.update(False)
+        callback = pin.CollisionCallBackCollect(geometry, gdata, False)
+        self._broad.collide(callback)
+        candidates = sorted(int(k) for k in callback.pair_indexes)
+        found, d, pa, pb, n = [], [], [], [], []
+        for k in candidates:
+            result = pin.computeDistance(geometry, gdata, k)
+            if result.min_distance < self.influence_distance:
+                found.append(k)
+                d.append(result.min_distance)
+                pa.append(result.getNearestPoint1())
+                pb.append(result.getNearestPoint2())
+                n.append(result.normal)
+        self.last = self._assemble(data, found, d, pa, pb, n)
+        self._cache_key = key
+        return self.last
+
+    def _assemble(self, data, found, d, pa, pb, n) -> Distances:
+        K, nv = len(found), self.model.nv
+        if not K:
+            empty = np.zeros((0, 3))
+            return Distances(np.zeros(0, dtype=int), np.zeros(0), empty, empty, empty,
+                             np.zeros((0, nv)), np.zeros(0))
+        pair = np.array(found)
+        pa, pb, n = np.array(pa), np.array(pb), np.array(n)
+        # n . v(p) = n . v_origin + (p x n) . omega, from the world-frame joint Jacobians
+        J = data.J
+        rows = (np.hstack([n, np.cross(pb, n)]) @ J) * self._support[self._joint_b[pair]] \
+            - (np.hstack([n, np.cross(pa, n)]) @ J) * self._support[self._joint_a[pair]]
+        approach = np.zeros(K)
+        for i, k in enumerate(pair):  # an obstacle's own twist closes (or opens) the pair
+            obstacle = self._obstacle_of.get(self.pairs[k][1])
+            if obstacle is not None and obstacle.feedforward is not None:
+                v = obstacle.feedforward[:3]  # a position path gives no angular part
+                w = obstacle.feedforward[3:6] if len(obstacle.feedforward) == 6 else v * 0
+                centre = self.geometry_data.oMg[self.pairs[k][1]].translation
+                approach[i] = -n[i] @ (v + np.cross(w, pb[i] - centre))
+        return Distances(pair, np.array(d), pa, pb, n, rows, approach)
+
+    def pair_distances(self, conf: Configuration, pairs: np.ndarray) -> np.ndarray:
+        """The signed distances of the given pairs (indices into ``pairs``) at conf."""
+        geometry, gdata = self.geometry, self.geometry_data
+        pin.updateGeometryPlacements(self.model, conf.data, geometry, gdata)
+        self._cache_key = None  # the placements no longer match the cached configuration
+        return np.array([pin.computeDistance(geometry, gdata, int(k)).min_distance
+                         for k in pairs])
+
+    def all_distances(self, conf: Configuration) -> np.ndarray:
+        """Every watched pair's signed distance at conf (no broad phase; for checks)."""
+        gdata = self.geometry_data
+        self._place_obstacles()
+        pin.updateGeometryPlacements(self.model, conf.data, self.geometry, gdata)
+        pin.computeDistances(self.geometry, gdata)
+        self._cache_key = None
+        return np.array([r.min_distance for r in gdata.distanceResults])

@@ -1,0 +1,106 @@
+"""Collision avoidance as a hard constraint: a velocity damper on every pair within range.
+
+For each pair within the influence distance d_i (signed distance d, safety distance d_s):
+
+    d_dot >= -gain * (d - d_s) / (d_i - d_s)          (gain in m/s)
+
+so a pair at d_i may close at ``gain`` m/s, ever slower as it nears d_s, and never crosses
+it (a pair already inside d_s must move out at the same rate). On the step of one tick of
+length dt, with the distance's Jacobian (``CollisionScene``: n . (J_b(p_b) - J_a(p_a))):
+
+    rows @ dq >= -dt * gain * (d - d_s) / (d_i - d_s) + dt * approach
+
+where ``approach`` is how fast a moving obstacle closes the pair by itself. The rows are
+relaxable: when they cannot all hold (a start inside d_s, a row fighting a velocity limit)
+the solvers relax them in elastic mode and report it, rather than fail the tick.
+
+A row is the distance's linearisation at the closest features. Between convex hulls (and
+meshes) the distance is only piecewise smooth: when two hulls slide along each other the
+closest features change within a tick and the distance can fall a few millimetres below
+what the row predicts. So after the solve, the pairs near d_s are checked at the end of the
+step and the step is shortened (``limit_step``) until none ends below d_s (or below where
+it started, if already inside).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from ..collision.scene import CollisionScene
+from ..configuration import Configuration
+from ..errors import WbikError
+from ..qp import INF
+
+DEFAULT_GAIN = 1.0  # m/s: the closing speed allowed at the influence distance
+ROW_MARGIN = 0.002  # m: the rows aim this far outside d_s, room for their linearisation error
+CHECK_BAND = 0.005  # m: pairs within d_s + this are checked at the end of each step
+STEP_TOLERANCE = 2e-4  # m a checked pair may end below d_s (solver and GJK tolerances)
+STEP_FRACTIONS = (1.0, 0.5, 0.25, 0.125, 0.0)  # tried in turn by limit_step
+
+
+class CollisionAvoidance:
+    """Inequality rows that keep every watched pair of ``scene`` at least d_s apart."""
+
+    kind = "inequality"
+    relaxable = True
+
+    def __init__(self, scene: CollisionScene, gain: float = DEFAULT_GAIN,
+                 name: str = "collisions"):
+        if not (np.isfinite(gain) and gain > 0):
+            raise WbikError(f"collision gain must be > 0 m/s, got {gain}")
+        self.scene, self.gain, self.name = scene, float(gain), name
+        self.labels: list[str] = []
+        self._checked_dt = None
+        self._rows = np.zeros((0, scene.model.nv))
+        self._lower = np.zeros(0)
+        self._trial = None  # a scratch Configuration for limit_step
+
+    def _check(self, dt: float) -> None:
+        span = self.scene.influence_distance - self.scene.safety_distance
+        if self.gain * dt > span:
+            raise WbikError(
+                f"collision gain {self.gain} m/s x dt {dt} s = {self.gain * dt:.4g} m exceeds "
+                f"influence_distance - safety_distance = {span:.4g} m: a pair could cross the "
+                "safety distance within one tick; lower the gain or widen the distances")
+        self._checked_dt = dt
+
+    def rows(self, conf: Configuration, dt: float):
+        """(C, l, u) for this tick: one row per pair within the influence distance."""
+        if dt != self._checked_dt:
+            self._check(dt)
+        scene = self.scene
+        D = scene.distances(conf)
+        ds, di = scene.safety_distance + ROW_MARGIN, scene.influence_distance
+        self._rows = D.rows
+        self._lower = dt * (D.approach - self.gain * (D.d - ds) / (di - ds))
+        self.labels = [scene.pair_names[k] for k in D.pair]
+        return self._rows, self._lower, np.full(len(D), INF)
+
+    def limit_step(self, conf: Configuration, dq: np.ndarray) -> float:
+        """The largest of STEP_FRACTIONS f such that q (+) f dq keeps every pair near d_s
+        above d_s - STEP_TOLERANCE, or above its distance d if already below that (the last
+        rows' distances; 1 when no pair is near)."""
+        scene = self.scene
+        D = scene.distances(conf)
+        near = D.d < scene.safety_distance + CHECK_BAND
+        if not near.any():
+            return 1.0
+        floor = np.minimum(D.d[near], scene.safety_distance - STEP_TOLERANCE)
+        if self._trial is None:
+            self._trial = Configuration(scene.robot)
+        best, best_margin = 0.0, -np.inf
+        for fraction in STEP_FRACTIONS:
+            self._trial.update(pin.integrate(scene.model, conf.q, fraction * dq))
+            margin = float(np.min(scene.pair_distances(self._trial, D.pair[near]) - floor))
+            if margin >= 0:
+                return fraction
+            if margin > best_margin:  # a moving obstacle may leave no fraction clear
+                best, best_margin = fraction, margin
+        return best
+
+    def active_rows(self, dq: np.ndarray, tolerance: float = 1e-9) -> int:
+        """How many of the last tick's rows the step dq holds at their bound."""
+        if not len(self._lower):
+            return 0
+        return int(np.sum(self._rows @ dq <= self._lower + tolerance))
