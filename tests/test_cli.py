@@ -30,7 +30,8 @@ def test_every_example_config_runs_and_reaches(tmp_path, config):
     assert s["ticks"] == round(s["duration"] / s["dt"])
     assert s["limits"]["max_violation"] == 0.0
     assert s["solver_failures"] == 0
-    assert s["solve_time_us"]["median"] > 0 and s["solve_time_us"]["p99"] >= s["solve_time_us"]["median"]
+    times = s["solve_time_us"]
+    assert times["median"] > 0 and times["p99"] >= times["median"]
     for name, task in s["tasks"].items():
         if "final_position_error" in task and task["max_error"] > 0.05:  # a reaching task
             assert task["final_position_error"] < 0.1 * task["max_position_error"], name

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 import wbik
-from wbik.loop import run
 from wbik.solvers import damped_pinv, nullspace_projector, prioritized, weighted_pinv
 
 Q_SEEDS = np.array([np.pi / 6, np.pi / 3, np.pi / 3])

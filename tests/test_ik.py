@@ -34,7 +34,8 @@ def test_random_reachable_poses_converge_inside_limits(robots, name, frame):
         assert result.converged, result.residuals
         conf.update(result.q)
         assert np.linalg.norm(conf.frame_pose(task.frame_id).translation - T.translation) < 1e-6
-        assert np.linalg.norm(pin.log3(T.rotation.T @ conf.frame_pose(task.frame_id).rotation)) < 1e-5
+        R = conf.frame_pose(task.frame_id).rotation
+        assert np.linalg.norm(pin.log3(T.rotation.T @ R)) < 1e-5
         assert robot.limit_violation(result.q) == 0.0
         if robot.model.nq != robot.nv:  # continuous joints stay on their unit circle
             assert np.allclose(np.linalg.norm(result.q.reshape(-1)[[0, 1]]), 1.0)

@@ -98,7 +98,8 @@ def test_waypoints_pass_through_their_points_and_cycle():
     space = wbik.motion.VectorSpace()
     path = Waypoints(space, np.zeros(3), [(np.array([1.0, 0, 0]), 1.0, "sine"),
                                           (np.array([1.0, 1, 0]), 2.0, "ramp")], cyclic=True)
-    assert np.allclose(path.sample(1.0)[0], [1, 0, 0]) and np.allclose(path.sample(3.0)[0], [1, 1, 0])
+    assert np.allclose(path.sample(1.0)[0], [1, 0, 0])
+    assert np.allclose(path.sample(3.0)[0], [1, 1, 0])
     assert np.allclose(path.sample(4.0)[0], 0.0) and np.allclose(path.sample(5.0)[0], [1, 0, 0])
     c = Curve("circle", np.zeros(3), 0.1, 2.0, ramp=0.0)  # through the start, half a lap
     assert np.allclose(c.sample(0.0)[0], 0) and np.allclose(c.sample(1.0)[0], -0.2 * c.u)

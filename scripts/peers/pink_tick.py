@@ -69,7 +69,8 @@ class PinkTick:
         self.data = self.model.createData()
         self.configuration = Configuration(self.model, self.data, self.q_start)
 
-        self.moving = [(FrameTask(frame, ts.HAND_COST, ts.HAND_COST), sign) for frame, sign in sc.moving]
+        self.moving = [(FrameTask(frame, ts.HAND_COST, ts.HAND_COST), sign)
+                       for frame, sign in sc.moving]
         self.feet = [FrameTask(frame, ts.FOOT_COST, ts.FOOT_COST) for frame in sc.fixed]
         self.com = [ComTask(ts.COM_COST)] if sc.com else []
         self.posture = PostureTask(ts.POSTURE_COST)

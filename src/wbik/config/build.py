@@ -11,43 +11,18 @@ import pinocchio as pin
 from ..collision.obstacles import Obstacle
 from ..collision.scene import CollisionScene
 from ..configuration import Configuration
-from ..constraints import ConfigurationLimit, VelocityLimit
-from ..constraints.collision import CollisionAvoidance
+from ..constraints import CollisionAvoidance, ConfigurationLimit, VelocityLimit
 from ..errors import WbikError
-from ..motion import (
-    Curve,
-    OnlineMotion,
-    PoseSpace,
-    Segment,
-    TaskMotion,
-    VectorSpace,
-    Waypoints,
-)
+from ..motion import Curve, OnlineMotion, PoseSpace, Segment, TaskMotion, VectorSpace, Waypoints
 from ..motion.joint import plan_joint_motion
 from ..motion.spaces import JointSpace
 from ..robot import Robot, load_robot
 from ..solvers import ClassicalSolver, HierarchicalSolver, WeightedSolver
 from ..stack import Stack
-from ..tasks import (
-    AlignmentTask,
-    ComTask,
-    DampingTask,
-    DistanceTask,
-    FrameTask,
-    JointCouplingTask,
-    JointLimitTask,
-    LookAtTask,
-    OrientationTask,
-    PositionTask,
-    PostureTask,
-    RelativeAlignmentTask,
-    RelativeFrameTask,
-    RelativePositionTask,
-    RelativeVectorTask,
-    Task,
-    VectorTask,
-)
-from ..tasks.collision import CollisionTask
+from ..tasks import (AlignmentTask, CollisionTask, ComTask, DampingTask, DistanceTask,
+                     FrameTask, JointCouplingTask, JointLimitTask, LookAtTask, OrientationTask,
+                     PositionTask, PostureTask, RelativeAlignmentTask, RelativeFrameTask,
+                     RelativePositionTask, RelativeVectorTask, Task, VectorTask)
 from ..tasks.frame import as_rotation
 from .load import Source, read_config
 from .schema import StackConfig, Target

@@ -104,7 +104,7 @@ class OnlineMotionSpec(Strict):
     goals: list[Goal] = []
 
 
-MotionSpec = Annotated[InterpolateMotion | WaypointsMotion | CurveMotion | OnlineMotionSpec,
+MotionSpec = Annotated[Union[InterpolateMotion, WaypointsMotion, CurveMotion, OnlineMotionSpec],
                        Field(discriminator="type")]
 MOTION_TYPES = ("interpolate", "waypoints", "circle", "figure_eight", "online")
 
@@ -257,7 +257,7 @@ TASK_SPECS = (FrameTaskSpec, PositionTaskSpec, OrientationTaskSpec, VectorTaskSp
               AlignmentTaskSpec, RelativeAlignmentTaskSpec, ComTaskSpec, PostureTaskSpec,
               DampingTaskSpec, JointLimitTaskSpec, JointCouplingTaskSpec, DistanceTaskSpec,
               LookAtTaskSpec, CollisionTaskSpec)
-TaskSpec = Annotated[TASK_SPECS, Field(discriminator="type")]
+TaskSpec = Annotated[Union[TASK_SPECS], Field(discriminator="type")]
 TASK_TYPES = tuple(spec.model_fields["type"].annotation.__args__[0] for spec in TASK_SPECS)
 
 
@@ -336,7 +336,7 @@ class CollisionsSpec(Strict):
 
 
 class StackConfig(Strict):
-    robot: str | RobotSpec
+    robot: Union[str, RobotSpec]
     initial: InitialSpec = InitialSpec()
     dt: PositiveFloat = 0.005  # s
     duration: PositiveFloat = 2.0  # s

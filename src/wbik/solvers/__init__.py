@@ -1,13 +1,8 @@
 """Solvers turn a Stack at a Configuration into a step dq."""
 
 from .backends import make_backend
-from .classical import (
-                        ClassicalSolver,
-                        damped_pinv,
-                        nullspace_projector,
-                        prioritized,
-                        weighted_pinv,
-)
+from .classical import (ClassicalSolver, damped_pinv, nullspace_projector, prioritized,
+                        weighted_pinv)
 from .hierarchical import HierarchicalSolver
 from .report import LevelReport, StepReport
 from .weighted import DEFAULT_BACKEND, WeightedSolver
@@ -15,17 +10,6 @@ from .weighted import DEFAULT_BACKEND, WeightedSolver
 SOLVERS = {"weighted": WeightedSolver, "hierarchical": HierarchicalSolver,
            "classical": ClassicalSolver}
 
-__all__ = [
-                        "DEFAULT_BACKEND",
-                        "SOLVERS",
-                        "ClassicalSolver",
-                        "HierarchicalSolver",
-                        "LevelReport",
-                        "StepReport",
-                        "WeightedSolver",
-                        "damped_pinv",
-                        "make_backend",
-                        "nullspace_projector",
-                        "prioritized",
-                        "weighted_pinv",
-]
+__all__ = ["WeightedSolver", "HierarchicalSolver", "ClassicalSolver", "StepReport",
+           "LevelReport", "make_backend", "damped_pinv", "weighted_pinv",
+           "nullspace_projector", "prioritized", "DEFAULT_BACKEND", "SOLVERS"]

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pinocchio as pin
 
 from ..robot import Robot
 from .base import Task, as_unit, as_vector3

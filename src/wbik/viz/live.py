@@ -55,7 +55,8 @@ def live(robot: Robot, qs: Sequence[np.ndarray], dt: float,
     """Show a run in a browser in real time, then close the server.
 
     Starts a viewer on 127.0.0.1, prints its URL through ``echo`` (default: stderr), draws
-    the targets (fixed, or per-configuration series that move along), waits up to ``wait`` s (None: without limit, 0: not at all) for a browser
+    the targets (fixed, or per-configuration series that move along), waits up to ``wait``
+    s (None: without limit, 0: not at all) for a browser
     page to connect, lets it load the meshes for ``settle`` s, plays qs at ``speed`` times
     real time (at most ``fps`` displays per second) and returns. With ``hold`` it then loads
     the run as a replay animation into the page (Open Controls > Animations) and keeps the

@@ -99,7 +99,8 @@ def record_html(robot: Robot, qs: Sequence[np.ndarray], dt: float, path: str | P
     poses (drawn as triads) or points (spheres), e.g. ``targets_of(setup.tasks)``, or to a
     series of them, one per configuration (a moving target, e.g. from ``TargetLog``);
     ``obstacles`` maps names to (shape, pose); ``camera`` is (target, eye) in world
-    coordinates, by default framing the robot over the run. Meshes, viewer script and all are inlined
+    coordinates, by default framing the robot over the run. Meshes, viewer script and all are
+    inlined
     (several MB); the file opens from disk with no server and no network.
     """
     path = Path(path)

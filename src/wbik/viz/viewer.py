@@ -194,7 +194,8 @@ class Viewer:
     def set_background(self, top=(0.98, 0.98, 0.99), bottom=(0.70, 0.73, 0.78)) -> None:
         """The page's background gradient, RGB colours in 0..1 (Meshcat scales them by 255
         when they come as a command)."""
-        self._request(lambda: (self.vis["/Background"].set_property("top_color", [float(c) for c in top]),
+        self._request(lambda: (self.vis["/Background"].set_property(
+                                   "top_color", [float(c) for c in top]),
                                self.vis["/Background"].set_property(
                                    "bottom_color", [float(c) for c in bottom])))
 
