@@ -37,9 +37,16 @@ class CollisionLog:
     min_pair: list[str] = field(default_factory=list)
     active_rows: list[int] = field(default_factory=list)
     step_fractions: list[float] = field(default_factory=list)  # 1: the full step was taken
+    near: list[list[str]] = field(default_factory=list)  # per q: pairs within d_i
+    # per q: each obstacle's placement in the world (4x4), for the viewer
+    obstacles: dict[str, list[np.ndarray]] = field(default_factory=dict)
 
     def record(self, scene, conf: Configuration) -> None:
         D = scene.distances(conf)
+        self.near.append([scene.pair_names[k] for k in D.pair])
+        for obstacle, index in scene.obstacle_geometries():
+            self.obstacles.setdefault(obstacle.name, []).append(
+                scene.geometry_data.oMg[index].homogeneous.copy())
         k = int(np.argmin(D.d)) if len(D) else -1
         self.min_distance.append(float(D.d[k]) if k >= 0 else float("nan"))
         self.min_pair.append(scene.pair_names[D.pair[k]] if k >= 0 else "")

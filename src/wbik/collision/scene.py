@@ -150,6 +150,11 @@ class CollisionScene:
                 return o
         raise UnknownNameError("obstacle", name, [o.name for o in self.obstacles])
 
+    def obstacle_geometries(self) -> list[tuple[Obstacle, int]]:
+        """(obstacle, its geometry index) for every obstacle; after ``distances(conf)``,
+        ``geometry_data.oMg[index]`` is its world placement."""
+        return [(obstacle, index) for obstacle, index, _, _ in self._moving]
+
     def matching_pairs(self, pattern: str) -> list[int]:
         return [k for k, n in enumerate(self.pair_names) if fnmatch.fnmatch(n, pattern)]
 
