@@ -1,4 +1,4 @@
-"""The ``wbik`` command: run, check, robots, frames.
+"""The ``wbik`` command: run, check, robots, frames, ik.
 
 Exit codes: 0 success, 2 user error (bad config, unknown name; one paragraph, no traceback),
 1 internal error.
@@ -210,13 +210,24 @@ def robots():
 
 @main.command()
 @click.argument("robot")
+@click.option("--collisions", is_flag=True,
+              help="Instead of the frames: the self-collision pairs that are checked (with "
+                   "their distance at the default posture), then the disabled pairs per reason.")
+@click.option("--safety-distance", type=click.FloatRange(min=0), default=None,
+              help="With --collisions: pairs closer than this (m) at the default posture are "
+                   "disabled as 'default' [default: 0].")
 @_user_errors
-def frames(robot):
+def frames(robot, collisions, safety_distance):
     """List ROBOT's frames, joints with their limits, and postures."""
     from .robot import load_robot
 
+    if safety_distance is not None and not collisions:
+        raise WbikError("--safety-distance applies to --collisions: give --collisions too")
     r = load_robot(robot)
     m = r.model
+    if collisions:
+        _print_collision_pairs(r, safety_distance or 0.0)
+        return
     click.echo(f"{r.name}: nq {r.nq}, nv {r.nv}, floating base: {r.floating_base}")
     click.echo("joints (lower, upper, velocity limit):")
     limited = dict(zip(r.limited_q.tolist(), zip(r.lower, r.upper)))
@@ -229,6 +240,34 @@ def frames(robot):
     if r.frames:
         click.echo("roles: " + ", ".join(f"{k} = {v}" for k, v in r.frames.items()))
     click.echo("postures: " + ", ".join(r.postures) + f" (default: {r.default_posture})")
+
+
+def _print_collision_pairs(r, safety_distance: float) -> None:
+    import warnings
+
+    from .collision import collision_geometry, select_pairs
+
+    geometry = collision_geometry(r)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        s = select_pairs(r, geometry, safety_distance=safety_distance)
+    n = len(s.names)
+    click.echo(f"{r.name}: nq {r.nq}, nv {r.nv}, floating base: {r.floating_base}")
+    click.echo(f"collision geometry: {n} geometries (meshes as convex hulls) on "
+               f"{len(set(s.links))} links; SRDF: {r.srdf or 'none'}")
+    click.echo(f"self-collision pairs checked: {len(s.enabled)} of {n * (n - 1) // 2} "
+               f"(safety distance {safety_distance:g} m; distance at the default posture "
+               f"{r.default_posture}):")
+    rows = [(s.pair_name(i, j), "/".join(s.link_pair(i, j)), s.distances[(i, j)])
+            for i, j in s.enabled]
+    wide_pair = max((len(a) for a, _, _ in rows), default=0)
+    wide_link = max((len(b) for _, b, _ in rows), default=0)
+    for pair, links, d in rows:
+        click.echo(f"  {pair:<{wide_pair}}  {links:<{wide_link}}  {d:+.4f} m")
+    click.echo("disabled: " + ", ".join(f"{k} {v}" for k, v in s.counts().items())
+               + f" (total {len(s.disabled)})")
+    for w in caught:
+        click.echo(f"note: {w.message}")
 
 
 @main.command()

@@ -49,6 +49,10 @@ class Robot:
     frames: dict[str, str] = field(default_factory=dict)  # role (end_effector, ...) -> frame
     floating_base: bool = False
     source: str = ""
+    srdf: str | None = None  # path of the SRDF whose disabled pairs were removed, if any
+    # self-collision filters: (pattern_a, pattern_b) link-or-geometry names (fnmatch globs)
+    collision_include: tuple = ()
+    collision_exclude: tuple = ()
 
     def __post_init__(self):
         m = self.model
@@ -158,7 +162,13 @@ def load_robot(spec: str | dict | Path, **overrides: Any) -> Robot:
     ``spec`` is a registry name (``robots/<name>.yaml``), an example-robot-data name, a path to
     a ``.urdf`` file, or a dict ``{urdf, package_dirs, srdf, floating_base}`` or
     ``{name, locked_joints, ...}``. Keyword overrides (``locked_joints``, ``floating_base``,
-    ``package_dirs``, ``srdf``) are merged into the spec.
+    ``package_dirs``, ``srdf``, ``collision_include``, ``collision_exclude``) are merged into
+    the spec; each replaces the registry entry's value.
+
+    ``srdf`` with an example-robot-data robot replaces that robot's SRDF for the collision
+    pairs (a file written by ``wbik srdf``, say). ``collision_include`` /
+    ``collision_exclude`` (registry: ``collisions: {include: [[a, b], ...], exclude: ...}``)
+    are pairs of link-or-geometry name patterns for ``wbik.collision.select_pairs``.
     """
     if isinstance(spec, Path):
         spec = {"urdf": str(spec)}
@@ -177,12 +187,13 @@ def load_robot(spec: str | dict | Path, **overrides: Any) -> Robot:
         else:
             raise UnknownNameError("robot", name, [*registry_names(), *example_robot_data_names()])
     locked = spec.get("locked_joints", entry.get("locked_joints", [])) or []
+    include, exclude = _collision_filters(entry, spec, name)
 
     if "example_robot_data" in spec:
-        model, visual, collision, postures, floating, source = _from_example_robot_data(
-            spec["example_robot_data"])
+        model, visual, collision, postures, floating, source, srdf = _from_example_robot_data(
+            spec["example_robot_data"], spec.get("srdf"))
     elif "urdf" in spec:
-        model, visual, collision, postures, floating, source = _from_urdf(spec)
+        model, visual, collision, postures, floating, source, srdf = _from_urdf(spec)
     else:
         raise WbikError(f"robot spec {spec!r} names neither a registry entry, "
                         "an example-robot-data robot nor a URDF")
@@ -198,24 +209,67 @@ def load_robot(spec: str | dict | Path, **overrides: Any) -> Robot:
         model, visual, collision, postures = _lock_joints(
             model, visual, collision, postures, postures[default], locked, name)
     frames = dict(entry.get("frames") or {})
-    robot = Robot(name, model, visual, collision, postures, default, frames, floating, source)
+    robot = Robot(name, model, visual, collision, postures, default, frames, floating, source,
+                  srdf, include, exclude)
     for role in frames:
         robot.frame_id(role)  # a registry entry naming a missing frame is a bug: fail early
+    if include or exclude:  # so are collision patterns naming no link and no geometry
+        from .collision.pairs import check_patterns
+
+        check_patterns(robot)
     return robot
 
 
-def _from_example_robot_data(name: str):
+def collision_patterns(value: Any, where: str) -> tuple[tuple[str, str], ...]:
+    """Validate a list of (pattern_a, pattern_b) name pairs; a tuple of string pairs."""
+    if value is None:
+        return ()
+    if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)):
+        raise WbikError(f"{where} must be a list of [link_a, link_b] pairs, got {value!r}")
+    out = []
+    for k, item in enumerate(value):
+        if (not isinstance(item, (list, tuple)) or len(item) != 2
+                or not all(isinstance(x, str) and x for x in item)):
+            raise WbikError(f"{where}[{k}] must be a pair of two link or geometry names "
+                            f"(globs allowed), e.g. [arm_left_7_link, 'leg_left_*'], "
+                            f"got {item!r}")
+        out.append((item[0], item[1]))
+    return tuple(out)
+
+
+def _collision_filters(entry: dict, spec: dict, name: str | None):
+    block = entry.get("collisions") or {}
+    where = f"robots/{name}.yaml: collisions" if entry else "collisions"
+    if not isinstance(block, dict) or set(block) - {"include", "exclude"}:
+        raise WbikError(f"{where} must be a mapping with the keys include and exclude, "
+                        f"got {block!r}")
+    include = spec.get("collision_include", block.get("include"))
+    exclude = spec.get("collision_exclude", block.get("exclude"))
+    return (collision_patterns(include, "collision_include" if "collision_include" in spec
+                               else f"{where}.include"),
+            collision_patterns(exclude, "collision_exclude" if "collision_exclude" in spec
+                               else f"{where}.exclude"))
+
+
+def _from_example_robot_data(name: str, srdf_override: str | None = None):
     from example_robot_data.robots_loader import ROBOTS, loader
 
     if name not in ROBOTS:
         raise UnknownNameError("example-robot-data robot", name, ROBOTS)
-    wrapper = loader(name).robot
+    robot_loader = loader(name)
+    wrapper = robot_loader.robot
     model = wrapper.model
+    # the loader already removed its SRDF's disabled pairs from the collision model
+    srdf = getattr(robot_loader, "srdf_path", None)
+    srdf = str(Path(srdf).resolve()) if srdf and Path(srdf).is_file() else None
+    if srdf_override:
+        srdf = _srdf_path(srdf_override)
+        _apply_srdf(model, wrapper.collision_model, srdf)
     floating = model.njoints > 1 and model.joints[1].shortname() == "JointModelFreeFlyer"
     postures = {"default": np.array(wrapper.q0, dtype=float)}
     postures.update(_reference_postures(model))
     postures["neutral"] = pin.neutral(model)
-    return model, wrapper.visual_model, wrapper.collision_model, postures, floating, name
+    return model, wrapper.visual_model, wrapper.collision_model, postures, floating, name, srdf
 
 
 def _from_urdf(spec: dict):
@@ -239,15 +293,36 @@ def _from_urdf(spec: dict):
     except (RuntimeError, ValueError) as exc:
         raise WbikError(f"cannot load URDF {urdf}: {exc}") from exc
     postures = {"neutral": pin.neutral(model)}
+    srdf = None
     if spec.get("srdf"):
-        srdf = Path(spec["srdf"])
-        if not srdf.is_absolute() and not srdf.exists():
-            srdf = urdf.parent / srdf
-        pin.loadReferenceConfigurations(model, str(srdf), False)
-        collision.addAllCollisionPairs()
-        pin.removeCollisionPairs(model, collision, str(srdf), False)
+        srdf = _srdf_path(spec["srdf"], urdf.parent)
+        try:
+            pin.loadReferenceConfigurations(model, srdf, False)
+        except (RuntimeError, ValueError) as exc:
+            raise WbikError(f"cannot read the SRDF {srdf}: {exc}") from exc
+        _apply_srdf(model, collision, srdf)
         postures = {**_reference_postures(model), **postures}
-    return model, visual, collision, postures, floating, str(urdf)
+    return model, visual, collision, postures, floating, str(urdf), srdf
+
+
+def _srdf_path(path: str | Path, relative_to: Path | None = None) -> str:
+    """The absolute path of an SRDF (relative paths: from the cwd, else from relative_to)."""
+    srdf = Path(path)
+    if not srdf.is_absolute() and not srdf.exists() and relative_to is not None:
+        srdf = relative_to / srdf
+    if not srdf.is_file():
+        raise WbikError(f"SRDF file not found: {path}")
+    return str(srdf.resolve())
+
+
+def _apply_srdf(model: pin.Model, collision: pin.GeometryModel, srdf: str) -> None:
+    """Every pair of geometries (Pinocchio's: not on the same joint) but the SRDF's disabled."""
+    collision.removeAllCollisionPairs()
+    collision.addAllCollisionPairs()
+    try:
+        pin.removeCollisionPairs(model, collision, srdf, False)
+    except (RuntimeError, ValueError) as exc:
+        raise WbikError(f"cannot read the SRDF {srdf}: {exc}") from exc
 
 
 def _reference_postures(model: pin.Model) -> dict[str, np.ndarray]:
