@@ -1,4 +1,4 @@
-"""The ``wbik`` command: run, check, robots, frames, ik.
+"""The ``wbik`` command: run, check, robots, frames, srdf, ik.
 
 Exit codes: 0 success, 2 user error (bad config, unknown name; one paragraph, no traceback),
 1 internal error.
@@ -268,6 +268,39 @@ def _print_collision_pairs(r, safety_distance: float) -> None:
                + f" (total {len(s.disabled)})")
     for w in caught:
         click.echo(f"note: {w.message}")
+
+
+@main.command()
+@click.argument("robot")
+@click.option("--samples", type=int, default=10000, show_default=True,
+              help="Random configurations to sample (inside the joint limits).")
+@click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False),
+              help="The SRDF file to write.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the samples.")
+@click.option("--jobs", type=int, default=None,
+              help="Worker processes [default: every core]; 1: no process pool.")
+@click.option("--exact-meshes", is_flag=True,
+              help="Check collisions on the meshes themselves, not on their convex hulls.")
+@_user_errors
+def srdf(robot, samples, out_path, seed, jobs, exact_meshes):
+    """Write an SRDF for ROBOT that disables the self-collision pairs needing no check.
+
+    Like MoveIt's setup assistant: adjacent link pairs, pairs in collision at the default
+    posture, pairs in collision in at least 95 % of the samples and pairs never in collision
+    in any sample are disabled (by link name; reasons Adjacent, Default, Always, Never).
+    """
+    from .collision import generate_srdf
+
+    if samples < 1:
+        raise WbikError(f"--samples must be at least 1, got {samples}")
+    if jobs is not None and jobs < 1:
+        raise WbikError(f"--jobs must be at least 1, got {jobs}")
+    folder = Path(out_path).resolve().parent
+    if not folder.is_dir():
+        raise WbikError(f"--out {out_path}: the folder {folder} does not exist")
+    report = generate_srdf(robot, samples, out=out_path, seed=seed, jobs=jobs,
+                           exact_meshes=exact_meshes)
+    click.echo(report.summary())
 
 
 @main.command()
