@@ -8,6 +8,7 @@ ratio wbik / peer of the medians (per round and pooled) is what to read on a noi
     .venv/bin/python scripts/bench_tick.py                       # all scenarios, Pink + PlaCo
     .venv/bin/python scripts/bench_tick.py --scenarios talos --rounds 5 --backend proxsuite
     .venv/bin/python scripts/bench_tick.py --no-placo            # when PlaCo's venv is absent
+    .venv/bin/python scripts/bench_tick.py --collisions          # collision scenarios vs Pink
 
 PlaCo needs pin 3.8, so its side runs in a second venv given by --placo-python (default
 ../placo-venv/bin/python beside the checkout; see BENCHMARKS.md for how to make it).
@@ -113,12 +114,250 @@ def line(label: str, f: dict) -> str:
             f"tracking {f['err_mean_mm']:.4f} / {f['err_max_mm']:.4f} mm (mean / max)")
 
 
+# ---- --collisions: collision avoidance per tick (scenarios in collision_scenarios.py) -------
+class WbikCollisionTick:
+    """A collision scenario in wbik; collisions=False: the same stack without the rows."""
+
+    def __init__(self, scenario_name: str, backend: str = "daqp", collisions: bool = True):
+        import collision_scenarios as cs
+
+        self.cs = cs
+        sc = self.scenario = cs.SCENARIOS[scenario_name]
+        self.dt = sc.dt
+        robot = self.robot = wbik.load_robot(sc.robot, locked_joints=list(sc.locked_joints))
+        model, _, self.q_start = cs.load_model(sc)
+        assert list(model.names) == list(robot.model.names), "wbik and Pink models differ"
+        self.conf = wbik.Configuration(robot, self.q_start)
+        obstacles = [wbik.Obstacle(o["name"], o["type"],
+                                   pin.SE3(np.eye(3), np.asarray(o["position"], float)),
+                                   **{k: o[k] for k in ("size", "radius", "length", "normal")
+                                      if k in o})
+                     for o in sc.obstacles]
+        self.scene = wbik.CollisionScene(robot, obstacles, self_collision=sc.self_collision,
+                                         safety_distance=cs.SAFETY_DISTANCE,
+                                         influence_distance=cs.INFLUENCE_DISTANCE)
+        self.hands = [(wbik.FrameTask(robot, h.frame, h.position_weight, h.orientation_weight,
+                                      gain=h.gain), h) for h in sc.hands]
+        tasks = [t for t, _ in self.hands]
+        tasks += [wbik.FrameTask(robot, f, sc.foot_weight, sc.foot_weight) for f in sc.feet]
+        if sc.com_weight:
+            tasks.append(wbik.ComTask(robot, sc.com_weight))
+        tasks.append(wbik.PostureTask(robot, sc.posture_weight))
+        self.tasks = tasks
+        constraints = [wbik.ConfigurationLimit(robot), wbik.VelocityLimit(robot)]
+        if collisions:
+            constraints.append(wbik.CollisionAvoidance(self.scene, cs.COLLISION_GAIN))
+        self.solver = wbik.WeightedSolver(wbik.Stack(robot.nv, tasks, constraints), backend)
+        self.relaxed_ticks = self.shortened_ticks = 0
+        self.reset()
+
+    @property
+    def q(self) -> np.ndarray:
+        return self.conf.q
+
+    def reset(self) -> None:
+        self.conf.update(self.q_start)
+        for t in self.tasks:
+            t.set_target_from_configuration(self.conf)
+        self.start = [t.target.copy() for t, _ in self.hands]
+
+    def tick(self, k: int) -> float:
+        t = k * self.dt
+        for (task, hand), pose0 in zip(self.hands, self.start):
+            task.set_target(pin.SE3(pose0.rotation,
+                                    self.cs.hand_target(pose0.translation, hand, t)))
+        conf = self.conf
+        conf.integrate(self.solver.solve(conf, self.dt))
+        report = self.solver.report
+        self.relaxed_ticks += bool(report.relaxed)
+        self.shortened_ticks += getattr(report, "step_fraction", 1.0) < 1.0
+        return sum(np.linalg.norm(conf.frame_pose(task.frame_id).translation
+                                  - task.target.translation)
+                   for task, _ in self.hands) / len(self.hands)
+
+
+def time_ticks_checked(bench, ticks: int, warmup: int, checker) -> tuple:
+    """time_ticks, plus the minimum pair distance (checker, after each tick, untimed)."""
+    bench.reset()
+    for k in range(warmup):
+        bench.tick(k)
+    times, errors, dmin = np.empty(ticks), np.empty(ticks), np.empty(ticks)
+    pair = None
+    clock = time.perf_counter
+    for i in range(ticks):
+        start = clock()
+        errors[i] = bench.tick(warmup + i)
+        times[i] = clock() - start
+        dmin[i], name = checker.min_distance(bench.q)
+        if dmin[i] <= dmin[:i + 1].min():
+            pair = name
+    return times, errors, dmin, pair
+
+
+class _Timed:
+    """Wraps a callable and accumulates its wall time."""
+
+    def __init__(self, fn):
+        self.fn, self.total, self.calls = fn, 0.0, 0
+
+    def __call__(self, *args, **kwargs):
+        start = time.perf_counter()
+        try:
+            return self.fn(*args, **kwargs)
+        finally:
+            self.total += time.perf_counter() - start
+            self.calls += 1
+
+
+class _TimedBroadPhase:
+    """Proxy for the scene's broad-phase manager timing update + collide."""
+
+    def __init__(self, broad):
+        self.broad = broad
+        self.update, self.collide = _Timed(broad.update), _Timed(broad.collide)
+
+    @property
+    def total(self):
+        return self.update.total + self.collide.total
+
+
+def cost_split(name: str, backend: str, ticks: int, warmup: int) -> dict:
+    """Per-tick mean us of the parts of a wbik tick with collisions (instrumented run, not
+    interleaved; the wrappers add ~1 us per wrapped call)."""
+    bench = WbikCollisionTick(name, backend)
+    scene, solver, stack = bench.scene, bench.solver, bench.solver.stack
+    avoid = [c for c in stack.constraints if isinstance(c, wbik.CollisionAvoidance)][0]
+    bench.reset()
+    for k in range(warmup):
+        bench.tick(k)
+    scene.distances = _Timed(scene.distances)
+    scene._assemble = _Timed(scene._assemble)
+    scene._broad = _TimedBroadPhase(scene._broad)
+    avoid.rows = _Timed(avoid.rows)
+    build = stack.build = _Timed(stack.build)
+    qp = solver.backend.solve = _Timed(solver.backend.solve)
+    step = stack.limit_step = _Timed(stack.limit_step)
+    pair_d = scene.pair_distances = _Timed(scene.pair_distances)
+    rows_in_d = []
+    total = 0.0
+    for i in range(ticks):
+        start = time.perf_counter()
+        bench.tick(warmup + i)
+        total += time.perf_counter() - start
+        if scene.last is not None:
+            rows_in_d.append(len(scene.last))
+    # distances is called by rows (first, computes) and by limit_step (cached)
+    d_total = scene.distances.total
+    broad = scene._broad.total
+    assemble = scene._assemble.total
+    us = lambda s: 1e6 * s / ticks  # noqa: E731
+    return {
+        "tick": us(total),
+        "distances (all)": us(d_total),
+        "  broad phase (update+collide)": us(broad),
+        "  narrow phase + placements": us(d_total - broad - assemble),
+        "  distance Jacobian rows (_assemble)": us(assemble),
+        # (distances' cached calls from limit_step are counted in distances: ~1 us)
+        "collision rows() beyond distances": us(avoid.rows.total - d_total),
+        "stack.build without collision rows": us(build.total - avoid.rows.total),
+        "QP solve (backend.solve, all calls)": us(qp.total),
+        "  QP calls per tick": qp.calls / ticks,
+        "step check (limit_step)": us(step.total),
+        "  of which pair_distances": us(pair_d.total),
+        "rest (integrate, targets, report)": us(total - build.total - qp.total - step.total),
+        "pairs within d_i per tick (mean)": float(np.mean(rows_in_d)) if rows_in_d else 0.0,
+    }
+
+
+def run_collisions(args) -> None:
+    import collision_scenarios as cs
+
+    names = args.scenarios or list(cs.SCENARIOS)
+    for name in names:
+        if name not in cs.SCENARIOS:
+            sys.exit(f"unknown collision scenario {name!r}; valid: {', '.join(cs.SCENARIOS)}")
+    if not args.no_pink:
+        from peers.pink_collision import PinkCollisionTick
+    backend = args.backend[0]
+    for name in names:
+        sc = cs.SCENARIOS[name]
+        ticks = args.ticks if args.ticks_given else sc.ticks
+        benches = {"wbik+coll": WbikCollisionTick(name, backend),
+                   "wbik-nocoll": WbikCollisionTick(name, backend, collisions=False)}
+        scene = benches["wbik+coll"].scene
+        pairs = scene.pair_names
+        n_self = sum(not n.split("/")[1].startswith("obstacle:") for n in pairs)
+        checker = cs.PairChecker(sc, pairs)
+        if not args.no_pink:
+            benches[f"pink-all({len(pairs)})"] = PinkCollisionTick(name, pairs, None,
+                                                                   args.pink_solver)
+            if args.pink_closest and args.pink_closest < len(pairs):
+                benches[f"pink-closest{args.pink_closest}"] = PinkCollisionTick(
+                    name, pairs, args.pink_closest, args.pink_solver)
+            benches["pink-nocoll"] = PinkCollisionTick(name, pairs, None, args.pink_solver,
+                                                       collisions=False)
+        pooled = {k: [] for k in benches}
+        errs = {k: [] for k in benches}
+        dmins = {k: (np.inf, None) for k in benches}
+        medians = {k: [] for k in benches}
+        for r in range(args.rounds):
+            order = list(benches) if r % 2 == 0 else list(reversed(benches))
+            for key in order:
+                times, errors, dmin, pair = time_ticks_checked(benches[key], ticks,
+                                                               args.warmup, checker)
+                pooled[key].append(times)
+                errs[key].append(errors)
+                medians[key].append(np.median(times))
+                if dmin.min() < dmins[key][0]:
+                    dmins[key] = (float(dmin.min()), pair)
+        print(f"\n{name} (robot {sc.robot}, nv {benches['wbik+coll'].robot.nv}, dt {sc.dt}): "
+              f"{len(pairs)} pairs ({n_self} self, {len(pairs) - n_self} obstacle), "
+              f"{args.rounds} rounds x {ticks} ticks after {args.warmup} warm-up; backend "
+              f"{backend}, Pink solver {args.pink_solver}")
+        print(f"  {'side':<18} {'median us':>10} {'p99 us':>9} {'track mm':>9} "
+              f"{'min d mm':>9}  closest pair")
+        for key in benches:
+            t = np.concatenate(pooled[key])
+            d, pair = dmins[key]
+            print(f"  {key:<18} {1e6 * np.median(t):10.1f} {1e6 * np.percentile(t, 99):9.1f} "
+                  f"{1e3 * np.mean(np.concatenate(errs[key])):9.2f} {1e3 * d:9.2f}  {pair}")
+        for key, b in benches.items():
+            extra = (f"relaxed ticks {b.relaxed_ticks}, shortened steps {b.shortened_ticks}"
+                     if isinstance(b, WbikCollisionTick) else f"failed solves {b.failures}")
+            print(f"  {key:<18} ({extra}, over all rounds incl. warm-up)")
+
+        def ratio(a, b):
+            v = [x / y for x, y in zip(medians[a], medians[b])]
+            print(f"  ratio {a + ' / ' + b:<34} {np.median(v):7.3f}  "
+                  f"(rounds: {', '.join(f'{x:.3f}' for x in v)})")
+
+        ratio("wbik+coll", "wbik-nocoll")
+        for key in benches:
+            if key.startswith("pink") and key != "pink-nocoll":
+                ratio("wbik+coll", key)
+        if "pink-nocoll" in benches:
+            for key in benches:
+                if key.startswith("pink") and key != "pink-nocoll":
+                    ratio(key, "pink-nocoll")
+            ratio("wbik-nocoll", "pink-nocoll")
+        split = cost_split(name, backend, ticks, args.warmup)
+        print("  wbik+coll cost split (instrumented run, mean us per tick):")
+        for key, value in split.items():
+            if key.strip() in ("QP calls per tick", "pairs within d_i per tick (mean)"):
+                print(f"    {key:<40} {value:8.2f}")
+            else:
+                print(f"    {key:<40} {value:8.1f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--scenarios", nargs="+", default=list(ts.SCENARIOS),
-                        choices=list(ts.SCENARIOS))
+    parser.add_argument("--scenarios", nargs="+", default=None,
+                        help=f"tick scenarios: {', '.join(ts.SCENARIOS)} (default all); with "
+                        "--collisions: talos_self, panda_obstacles")
     parser.add_argument("--rounds", type=int, default=3)
-    parser.add_argument("--ticks", type=int, default=ts.TIMED_TICKS)
+    parser.add_argument("--ticks", type=int, default=None,
+                        help=f"timed ticks per round (default {ts.TIMED_TICKS}; with "
+                        "--collisions the scenario's own)")
     parser.add_argument("--warmup", type=int, default=ts.WARMUP_TICKS)
     parser.add_argument("--backend", nargs="+", default=["daqp", "proxsuite"],
                         help="wbik QP back ends to measure (the first is compared to peers)")
@@ -127,8 +366,26 @@ def main() -> None:
     parser.add_argument("--hierarchical", action="store_true",
                         help="also time the hierarchical solver (levels: feet and CoM, "
                              "moving frames, posture) and its ratio to the weighted one")
+    parser.add_argument("--collisions", action="store_true",
+                        help="collision scenarios (collision_scenarios.py): wbik with / without "
+                        "CollisionAvoidance, Pink SelfCollisionBarrier, min pair distances, "
+                        "wbik cost split; uses the first --backend")
+    parser.add_argument("--pink-closest", type=int, default=20,
+                        help="with --collisions: also Pink's barrier over the N closest pairs "
+                        "(0: not)")
     add_placo_options(parser)
     args = parser.parse_args()
+    args.ticks_given = args.ticks is not None
+    if args.collisions:
+        run_collisions(args)
+        return
+    if args.ticks is None:
+        args.ticks = ts.TIMED_TICKS
+    if args.scenarios is None:
+        args.scenarios = list(ts.SCENARIOS)
+    bad = [n for n in args.scenarios if n not in ts.SCENARIOS]
+    if bad:
+        parser.error(f"unknown scenario(s) {', '.join(bad)}; valid: {', '.join(ts.SCENARIOS)}")
 
     placo_exe = placo_python(args)
     use_placo = placo_exe is not None
