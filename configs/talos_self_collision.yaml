@@ -2,12 +2,12 @@
 # the self-collision rows stop every enabled pair at the safety distance (pairs from the
 # shipped SRDF, minus those already closer than the safety distance at half sitting).
 robot: talos
-dt: 0.01
+dt: 0.005
 duration: 3.0
 tasks:
-  - {type: frame, name: left_foot, frame: left_sole_link, position_weight: 1.0e+4, orientation_weight: 1.0e+4}
-  - {type: frame, name: right_foot, frame: right_sole_link, position_weight: 1.0e+4, orientation_weight: 1.0e+4}
-  - {type: com, weight: [10, 10, 0.01]}
+  - {type: frame, name: left_foot, frame: left_sole_link, position_weight: 1.0e+5, orientation_weight: 1.0e+5}
+  - {type: frame, name: right_foot, frame: right_sole_link, position_weight: 1.0e+5, orientation_weight: 1.0e+5}
+  - {type: com, weight: [1, 1, 0.01]}
   - type: frame
     name: left_hand
     frame: gripper_left_base_link

@@ -32,8 +32,12 @@ def test_every_example_config_runs_and_reaches(tmp_path, config):
     assert s["solver_failures"] == 0
     times = s["solve_time_us"]
     assert times["median"] > 0 and times["p99"] >= times["median"]
+    collision = s["collision"]
+    if collision is not None:  # never closer than the safety distance (tolerance 1 mm)
+        assert collision["min_distance"] >= collision["safety_distance"] - 1e-3
+    blocked = collision is not None and collision["ticks_active"] > 0.5 * s["ticks"]
     for name, task in s["tasks"].items():
-        if "final_position_error" in task and task["max_error"] > 0.05:  # a reaching task
+        if "final_position_error" in task and task["max_error"] > 0.05 and not blocked:
             assert task["final_position_error"] < 0.1 * task["max_position_error"], name
     assert s["robot"] in res.stdout  # the summary table
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pinocchio as pin
 
@@ -10,6 +12,7 @@ from .robot import Robot
 
 LOCAL = pin.ReferenceFrame.LOCAL
 WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_PASSES = itertools.count(1)  # numbers every kinematics pass of every Configuration
 
 
 class Configuration:
@@ -29,7 +32,9 @@ class Configuration:
         self.oMf = self.data.oMf  # the frame placements (a view kept: each lookup costs)
         self._frames = None if frames is None else sorted(set(frames))
         self._limited = robot.limited_q_index if len(robot.limited_q) else None
-        self.stamp = 0  # counts kinematics passes: caches of q-dependent results key on it
+        # a number unique to each kinematics pass (of any Configuration): caches of
+        # q-dependent results key on it
+        self.stamp = 0
         self.q = robot.q0 if q is None else self._checked(q)
         self.update()
 
@@ -59,7 +64,7 @@ class Configuration:
             for frame in self._frames:
                 update(model, data, frame)
         self._com_ready = False
-        self.stamp += 1
+        self.stamp = next(_PASSES)
 
     def frame_pose(self, frame_id: int) -> pin.SE3:
         """Placement of the frame in the world, T_world_frame (a reference into data)."""

@@ -62,7 +62,8 @@ class CollisionScene:
         SRDF's disabled pairs, minus pairs within the safety distance at the default posture,
         with ``include``/``exclude`` link-name patterns; see ``collision.pairs``).
     obstacles: Obstacle objects; each is paired with every robot geometry that is not on the
-        link carrying it.
+        link carrying it (for a world obstacle: not on a link fixed to the world, which
+        could not move away).
     """
 
     def __init__(self, robot: Robot, obstacles: list[Obstacle] = (), *,
@@ -172,7 +173,7 @@ class CollisionScene:
         """The pairs within the influence distance at conf (updated), computed once per
         configuration and obstacle placement (cached)."""
         moved = self._place_obstacles()
-        key = (id(conf), conf.stamp)
+        key = conf.stamp
         if key == self._cache_key and not moved and self.last is not None:
             return self.last
         model, data, geometry, gdata = self.model, conf.data, self.geometry, self.geometry_data

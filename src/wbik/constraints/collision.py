@@ -71,9 +71,13 @@ class CollisionAvoidance:
             self._check(dt)
         scene = self.scene
         D = scene.distances(conf)
-        ds, di = scene.safety_distance + ROW_MARGIN, scene.influence_distance
+        ds, di = scene.safety_distance, scene.influence_distance
+        aim = ds + ROW_MARGIN
+        # closing allowed down to the aim; between d_s and the aim a pair may not close;
+        # inside d_s it must open (a pair there at the start, or after a relaxed tick)
+        gap = np.where(D.d >= aim, D.d - aim, np.minimum(D.d - ds, 0.0))
         self._rows = D.rows
-        self._lower = dt * (D.approach - self.gain * (D.d - ds) / (di - ds))
+        self._lower = dt * (D.approach - self.gain * gap / (di - aim))
         self.labels = [scene.pair_names[k] for k in D.pair]
         return self._rows, self._lower, np.full(len(D), INF)
 

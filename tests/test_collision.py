@@ -1,0 +1,289 @@
+"""Collision avoidance, checked independently: every distance is recomputed from the written
+trajectory with plain Pinocchio and Coal, and each guarded run has a twin without collision
+avoidance that does collide (so the checks can fail)."""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+
+import coal
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import wbik
+from wbik.config.build import build_setup
+from wbik.config.load import read_config
+from wbik.loop import run_setup
+from wbik.output import coordinate_names, write_trajectory
+from wbik.resources import data_dir
+
+CONFIGS = data_dir("configs")
+TOLERANCE = 1e-3  # m below the safety distance that the issue allows
+
+
+def run_config(name, tmp_path, edit=None):
+    """Run a config in process (``edit`` changes the validated config first); the robot, the
+    record and the trajectory read back from the written CSV (time, q per row)."""
+    cfg, src = read_config(CONFIGS / name)
+    if edit is not None:
+        edit(cfg)
+    setup = build_setup(cfg, src)
+    record = run_setup(setup)
+    path = tmp_path / "run.csv"
+    write_trajectory(record, setup.robot, path)
+    with path.open() as f:
+        rows = list(csv.DictReader(f))
+    names = [f"q.{n}" for n in coordinate_names(setup.robot)]
+    t = np.array([float(r["time"]) for r in rows])
+    qs = np.array([[float(r[n]) for n in names] for r in rows])
+    return setup, record, t, qs
+
+
+def hull_geometry(robot):
+    """The robot's collision geometry with each mesh replaced by its convex hull (Coal)."""
+    geometry = robot.collision_model.copy()
+    geometry.removeAllCollisionPairs()
+    for g in geometry.geometryObjects:
+        if isinstance(g.geometry, coal.BVHModelBase):
+            g.geometry.buildConvexHull(True, "Qt")
+            g.geometry = g.geometry.convex
+    return geometry
+
+
+def distances_to(robot, qs, shape, placements):
+    """Per q: the smallest distance of any moving robot collision hull (links fixed to the
+    world cannot avoid anything and are not paired) to a Coal shape placed at placements[k]."""
+    geometry, data = hull_geometry(robot), robot.model.createData()
+    gdata = pin.GeometryData(geometry)
+    request, result = coal.DistanceRequest(), coal.DistanceResult()
+    out = []
+    for q, M in zip(qs, placements):
+        pin.updateGeometryPlacements(robot.model, data, geometry, gdata, q)
+        best = np.inf
+        for i, g in enumerate(geometry.geometryObjects):
+            if g.parentJoint == 0:
+                continue
+            result.clear()
+            coal.distance(g.geometry, gdata.oMg[i], shape, M, request, result)
+            best = min(best, result.min_distance)
+        out.append(best)
+    return np.array(out)
+
+
+def self_distances(robot, qs, pair_names):
+    """Per q: every named self-collision pair's distance (n_q x n_pairs), plain Pinocchio."""
+    geometry = hull_geometry(robot)
+    names = [g.name for g in geometry.geometryObjects]
+    for name in pair_names:
+        a, b = name.split("/")
+        geometry.addCollisionPair(pin.CollisionPair(names.index(a), names.index(b)))
+    data, gdata = robot.model.createData(), pin.GeometryData(geometry)
+    out = []
+    for q in qs:
+        pin.updateGeometryPlacements(robot.model, data, geometry, gdata, q)
+        pin.computeDistances(geometry, gdata)
+        out.append([r.min_distance for r in gdata.distanceResults])
+    return np.array(out)
+
+
+# ---- the rows ----------------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["panda", "talos"])
+def test_distance_rows_match_finite_differences_also_when_penetrating(robots, name):
+    robot = robots(name)
+    obstacles = [wbik.Obstacle("box", "box", pin.SE3(np.eye(3), np.array([0.3, 0.0, 0.6])),
+                               size=[0.3, 0.3, 0.3])] if name == "panda" else []
+    scene = wbik.CollisionScene(robot, obstacles, influence_distance=0.1)
+    rng = np.random.default_rng(3)
+    conf, moved = wbik.Configuration(robot), wbik.Configuration(robot)
+    checked = penetrating = 0
+    for _ in range(12):
+        q = robot.random_configuration(rng)
+        conf.update(q)
+        D = scene.distances(conf)
+        v = rng.standard_normal(robot.nv)
+        eps = 1e-6
+        moved.update(pin.integrate(robot.model, q, eps * v))
+        ahead = scene.all_distances(moved)[D.pair]
+        moved.update(pin.integrate(robot.model, q, -eps * v))
+        behind = scene.all_distances(moved)[D.pair]
+        fd = (ahead - behind) / (2 * eps)
+        smooth = np.abs(ahead + behind - 2 * D.d) < 1e-9  # skip pairs at a feature switch
+        assert np.allclose((D.rows @ v)[smooth], fd[smooth], atol=1e-5), name
+        checked += int(np.sum(smooth))
+        penetrating += int(np.sum(smooth & (D.d < 0)))
+    assert checked > 20 and penetrating > 3  # the sign is checked where shapes overlap
+
+
+# ---- panda and a wall --------------------------------------------------------------------
+WALL = (coal.Box(0.04, 0.6, 0.6), pin.SE3(np.eye(3), np.array([0.52, 0.0, 0.55])))
+
+
+def test_panda_stops_at_the_wall_and_its_twin_goes_through(robots, tmp_path):
+    setup, record, t, qs = run_config("panda_obstacle.yaml", tmp_path)
+    ds = setup.scene.safety_distance
+    to_wall = distances_to(setup.robot, qs, WALL[0], [WALL[1]] * len(qs))
+    assert to_wall.min() >= ds - TOLERANCE
+    assert to_wall[-1] < ds + 0.003  # pressed against it: as close as the wall allows
+    table = distances_to(setup.robot, qs[::20], coal.Halfspace(np.array([0, 0, 1.0]), 0.0),
+                         [pin.SE3.Identity()] * len(qs[::20]))
+    assert table.min() >= ds - TOLERANCE
+    assert max(setup.robot.limit_violation(q) for q in qs) < 1e-8  # (the CSV's 9 digits)
+    s = record.summary()
+    assert s["collision"]["ticks_active"] > 0 and s["solver_failures"] == 0
+
+    def no_collisions(cfg):
+        cfg.collisions = None
+    _, _, _, free = run_config("panda_obstacle.yaml", tmp_path, no_collisions)
+    assert distances_to(setup.robot, free, WALL[0], [WALL[1]] * len(free)).min() < 0
+
+
+# ---- TALOS, hands through each other and the torso ----------------------------------------
+def hierarchy(cfg):
+    for task in cfg.tasks:
+        task.priority = 0 if task.name in ("left_foot", "right_foot") else 1
+        if task.type == "posture":
+            task.priority = 2
+    cfg.solver.type = "hierarchical"
+
+
+@pytest.mark.parametrize("solver", ["weighted", "hierarchical"])
+def test_talos_hands_never_cross_any_enabled_pair(tmp_path, solver):
+    setup, record, t, qs = run_config("talos_self_collision.yaml", tmp_path,
+                                      hierarchy if solver == "hierarchical" else None)
+    robot, scene = setup.robot, setup.scene
+    d = self_distances(robot, qs, scene.pair_names)
+    assert d.min() >= scene.safety_distance - TOLERANCE, scene.pair_names[d.min(0).argmin()]
+    assert max(robot.limit_violation(q) for q in qs) < 1e-8  # (the CSV's 9 digits)
+    data = robot.model.createData()
+    for foot in ("left_sole_link", "right_sole_link"):
+        f = robot.model.getFrameId(foot)
+        pin.framesForwardKinematics(robot.model, data, qs[0])
+        start = data.oMf[f].copy()
+        for q in qs:
+            pin.framesForwardKinematics(robot.model, data, q)
+            # Feet are weighted tasks here (hard contacts are a later feature); with the arms
+            # jammed against each other they give ~0.1-0.3 mm, not the 1e-4 m the hard
+            # contacts will hold.
+            assert np.linalg.norm(data.oMf[f].translation - start.translation) < 5e-4, foot
+    assert record.summary()["solver_failures"] == 0
+    if solver == "weighted":  # the twin without avoidance: the hands go through
+        def no_collisions(cfg):
+            cfg.collisions = None
+        _, _, _, free = run_config("talos_self_collision.yaml", tmp_path, no_collisions)
+        assert self_distances(robot, free[::10], scene.pair_names).min() < 0
+
+
+# ---- a moving ball, and a start inside the safety distance ---------------------------------
+def ball_centre(t):
+    """The ball of panda_moving_obstacle.yaml: waits 0.5 s, then crosses at constant speed."""
+    s = np.clip((t - 0.5) / 3.0, 0.0, 1.0)
+    return np.array([0.31, -0.4 + 0.8 * s, 0.62])
+
+
+def test_moving_ball_is_avoided_and_its_twin_hits(tmp_path):
+    setup, record, t, qs = run_config("panda_moving_obstacle.yaml", tmp_path)
+    ball = coal.Sphere(0.05)
+    where = [pin.SE3(np.eye(3), ball_centre(tk)) for tk in t]
+    d = distances_to(setup.robot, qs, ball, where)
+    assert d.min() >= setup.scene.safety_distance - TOLERANCE
+    hand = setup.stack.task("hand")
+    assert record.errors["hand"]["position_error"][-1] < 1e-3  # back once the ball passed
+    assert max(record.errors["hand"]["position_error"]) > 0.05  # it did give way
+    assert hand is not None
+
+    def no_collisions(cfg):
+        cfg.collisions = None
+    _, _, t2, free = run_config("panda_moving_obstacle.yaml", tmp_path, no_collisions)
+    assert distances_to(setup.robot, free, ball, [pin.SE3(np.eye(3), ball_centre(tk))
+                                                  for tk in t2]).min() < 0
+
+
+def test_a_start_inside_the_safety_distance_recovers_with_the_relaxation_reported(tmp_path):
+    def ball_on_the_hand(cfg):
+        ball = cfg.collisions.obstacles[0]
+        ball.motion, ball.position = None, [0.31, 0.0, 0.43]  # overlaps the hand
+        cfg.constraints.velocity_limits.scale = 0.05  # too slow to get out at once
+        cfg.duration = 2.0
+    setup, record, t, qs = run_config("panda_moving_obstacle.yaml", tmp_path, ball_on_the_hand)
+    s = record.summary()
+    d = distances_to(setup.robot, qs, coal.Sphere(0.05),
+                     [pin.SE3(np.eye(3), np.array([0.31, 0.0, 0.43]))] * len(qs))
+    assert d[0] < 0  # starts in collision
+    assert s["solver_failures"] == 0
+    assert s["ticks_relaxed"] > 0 and s["collision"]["ticks_relaxed"] == s["ticks_relaxed"]
+    assert s["relaxed"][0]["rows"] and all(v > 0 for v in s["relaxed"][0]["rows"].values())
+    assert np.all(np.diff(d) > -1e-6)  # never deeper
+    assert d[-1] >= setup.scene.safety_distance - TOLERANCE  # and out
+
+
+# ---- converged IK ----------------------------------------------------------------------
+def test_ik_rejects_solutions_in_collision(robots):
+    robot = robots("panda")
+    wall = wbik.Obstacle("wall", "box", WALL[1], size=[0.04, 0.6, 0.6])
+    scene = wbik.CollisionScene(robot, [wall])
+    conf = wbik.Configuration(robot)
+    R = conf.frame_pose(robot.frame_id("panda_hand")).rotation
+    behind = wbik.solve_ik(robot, {"panda_hand": pin.SE3(R, np.array([0.6, 0.0, 0.55]))},
+                           collisions=scene, time_budget=0.05)
+    assert not behind.converged  # only reachable through the wall
+    assert wbik.solve_ik(robot, {"panda_hand": pin.SE3(R, np.array([0.6, 0.0, 0.55]))},
+                         time_budget=0.05).converged  # (without the wall it is)
+    front = wbik.solve_ik(robot, {"panda_hand": pin.SE3(R, np.array([0.38, 0.1, 0.45]))},
+                          collisions=scene, time_budget=0.05)
+    assert front.converged
+    d = distances_to(robot, [front.q], WALL[0], [WALL[1]])[0]
+    assert d >= scene.safety_distance - 1e-4
+
+
+# ---- the soft cost -----------------------------------------------------------------------
+def test_collision_task_jacobian_and_meaning(robots):
+    robot = robots("panda")
+    ball = wbik.Obstacle("ball", "sphere", pin.SE3(np.eye(3), np.array([0.31, 0.0, 0.40])),
+                         radius=0.05)
+    scene = wbik.CollisionScene(robot, [ball], self_collision=False, influence_distance=0.1)
+    task = wbik.CollisionTask(scene, margin=0.05)
+    conf = wbik.Configuration(robot)
+    e, J = task.evaluate(conf)
+    assert e[0] > 0  # the hand is within the margin of the ball
+    v = np.random.default_rng(0).standard_normal(robot.nv)
+    ahead = task.evaluate(wbik.Configuration(robot, pin.integrate(robot.model, conf.q, 1e-6 * v)))
+    assert np.isclose((J @ v)[0], (ahead[0][0] - e[0]) / 1e-6, rtol=1e-3, atol=1e-4)
+    far = wbik.CollisionScene(robot, [wbik.Obstacle("far", "sphere", pin.SE3(
+        np.eye(3), np.array([3.0, 0, 0])), radius=0.1)], self_collision=False)
+    assert wbik.CollisionTask(far).evaluate(conf)[0][0] == 0.0
+
+
+# ---- bad input ---------------------------------------------------------------------------
+BAD = {
+    "missing_mesh": ("obstacles: [{name: m, type: mesh, file: nowhere.stl}]",
+                     "collisions.obstacles[0].file", "mesh file not found"),
+    "negative_size": ("obstacles: [{name: b, type: box, size: [0.1, -0.1, 0.1]}]",
+                      "collisions.obstacles[0].size", "greater than 0"),
+    "influence_inside_safety": ("safety_distance: 0.05\n  influence_distance: 0.02",
+                                "collisions", "must be greater than safety_distance"),
+    "unknown_link": ("include: [[panda_link3, panda_lnk5]]", "collisions", "panda_link5"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_collision_input_exits_2_before_the_run(tmp_path, case):
+    block, where, message = BAD[case]
+    path = tmp_path / "bad.yaml"
+    path.write_text(f"robot: panda\ntasks: [{{type: posture}}]\ncollisions:\n  {block}\n")
+    res = subprocess.run([sys.executable, "-m", "wbik", "check", str(path)],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2, res.stderr
+    assert where in res.stderr and message in res.stderr, res.stderr
+    assert "Traceback" not in res.stderr
+
+
+def test_classical_solver_refuses_collision_rows(tmp_path):
+    path = tmp_path / "classical.yaml"
+    path.write_text("robot: panda\ntasks: [{type: posture}]\nsolver: {type: classical}\n"
+                    "collisions: {self: true}\n")
+    res = subprocess.run([sys.executable, "-m", "wbik", "check", str(path)],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2 and "classical solver cannot hold" in res.stderr, res.stderr
