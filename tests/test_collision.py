@@ -5,6 +5,7 @@ avoidance that does collide (so the checks can fail)."""
 from __future__ import annotations
 
 import csv
+import json
 import subprocess
 import sys
 
@@ -287,3 +288,15 @@ def test_classical_solver_refuses_collision_rows(tmp_path):
     res = subprocess.run([sys.executable, "-m", "wbik", "check", str(path)],
                          capture_output=True, text=True, timeout=120)
     assert res.returncode == 2 and "classical solver cannot hold" in res.stderr, res.stderr
+
+
+def test_wbik_ik_with_self_collision_checks_the_solution(robots):
+    res = subprocess.run([sys.executable, "-m", "wbik", "ik", "talos", "--frame", "left_hand",
+                          "--position", "0.3", "0.3", "0.9", "--self-collision", "--json",
+                          "--time-budget", "200"], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    out = json.loads(res.stdout)
+    robot = robots("talos")
+    scene = wbik.CollisionScene(robot)
+    d = self_distances(robot, [np.array(out["q"])], scene.pair_names)
+    assert d.min() >= scene.safety_distance - 1e-4

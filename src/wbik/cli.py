@@ -317,9 +317,15 @@ def srdf(robot, samples, out_path, seed, jobs, exact_meshes):
 @click.option("--time-budget", type=click.FloatRange(min=0, min_open=True), default=5.0,
               show_default=True, help="Time budget in milliseconds, restarts included.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the restarts.")
+@click.option("--self-collision", is_flag=True,
+              help="Reject solutions closer than --safety-distance on any enabled "
+                   "self-collision pair (see `wbik frames ROBOT --collisions`).")
+@click.option("--safety-distance", type=click.FloatRange(min=0), default=0.01,
+              show_default=True, help="m, with --self-collision.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
 @_user_errors
-def ik(robot, frame, position, quat_wxyz, locked, time_budget, seed, as_json):
+def ik(robot, frame, position, quat_wxyz, locked, time_budget, seed, self_collision,
+       safety_distance, as_json):
     """Solve inverse kinematics for one frame and print the joint values by name.
 
     Exit code 0 when converged, 3 when not (the best configuration found is still printed,
@@ -332,12 +338,20 @@ def ik(robot, frame, position, quat_wxyz, locked, time_budget, seed, as_json):
 
     r = load_robot(robot, locked_joints=list(locked) or None)
     goal = (np.array(position), np.array(quat_wxyz)) if quat_wxyz else np.array(position)
-    result = solve_ik(r, {frame: goal}, time_budget=time_budget * 1e-3, seed=seed)
+    scene = None
+    if self_collision:
+        from .collision import CollisionScene
+
+        scene = CollisionScene(r, safety_distance=safety_distance,
+                               influence_distance=safety_distance + 0.04)
+    result = solve_ik(r, {frame: goal}, time_budget=time_budget * 1e-3, seed=seed,
+                      collisions=scene)
     joints = result.joint_values(r)
     if as_json:
         click.echo(json.dumps({"robot": r.name, "frame": frame, "status": result.status,
                                "residuals": result.residuals, "iterations": result.iterations,
                                "restarts": result.restarts, "time_ms": result.time * 1e3,
+                               "min_distance": result.min_distance,
                                "joints": joints, "q": result.q.tolist()}, indent=2))
     else:
         for name, values in joints.items():
