@@ -123,11 +123,15 @@ def run(config, summary_path, duration, dt, out_path, retime, max_acceleration, 
         Path(summary_path).write_text(json.dumps(summary, indent=2) + "\n")
     if not quiet:
         click.echo(format_summary(summary))
+    if viz or record_path:  # obstacles drawn (moving, warning colour when near)
+        from .viz import collision_view
+
+        scene_view = collision_view(setup.scene, record.collision)
     if record_path:
         from .viz import record_html
 
         record_html(setup.robot, record.q, record.dt, record_path, targets=log.series(),
-                    show_collision=show_collision)
+                    show_collision=show_collision, **scene_view)
         if not quiet:
             click.echo(f"replay written to {record_path}")
     if viz:
@@ -136,7 +140,7 @@ def run(config, summary_path, duration, dt, out_path, retime, max_acceleration, 
         interactive = sys.stdin.isatty()
         live(setup.robot, record.q, record.dt, targets=log.series(), speed=speed,
              show_collision=show_collision, wait=60.0 if interactive else 0.0,
-             hold=interactive, echo=lambda m: click.echo(m, err=True))
+             hold=interactive, echo=lambda m: click.echo(m, err=True), **scene_view)
 
 
 class _progress:

@@ -51,14 +51,17 @@ def live(robot: Robot, qs: Sequence[np.ndarray], dt: float,
          targets: Mapping[str, object] | None = None, speed: float = 1.0,
          show_collision: bool = False, fps: float = DEFAULT_FPS, wait: float | None = 30.0,
          settle: float = 1.5, open: bool = False, hold: bool = False,
-         echo: Callable[[str], None] | None = None) -> bool:
+         echo: Callable[[str], None] | None = None, obstacles: Mapping | None = None,
+         near: Mapping | None = None, near_geometries: Mapping | None = None) -> bool:
     """Show a run in a browser in real time, then close the server.
 
     Starts a viewer on 127.0.0.1, prints its URL through ``echo`` (default: stderr), draws
     the targets (fixed, or per-configuration series that move along), waits up to ``wait``
     s (None: without limit, 0: not at all) for a browser
     page to connect, lets it load the meshes for ``settle`` s, plays qs at ``speed`` times
-    real time (at most ``fps`` displays per second) and returns. With ``hold`` it then loads
+    real time (at most ``fps`` displays per second) and returns. ``obstacles``, ``near`` and
+    ``near_geometries`` are drawn, moved and coloured as ``record_html`` does (see
+    ``collision_view``). With ``hold`` it then loads
     the run as a replay animation into the page (Open Controls > Animations) and keeps the
     server up until Ctrl-C. Ctrl-C stops early; the server is always stopped.
 
@@ -75,6 +78,10 @@ def live(robot: Robot, qs: Sequence[np.ndarray], dt: float,
         viewer = Viewer(robot, open=open, show_collision=show_collision, camera=None)
         for name, target in (targets or {}).items():
             viewer.show_target(name, target)
+        for name, (shape, pose) in (obstacles or {}).items():
+            viewer.show_obstacle(name, shape, pose)
+        near_geometries = {name: v for name, v in (near_geometries or {}).items() if any(v)}
+        viewer.add_collision_warnings(near_geometries)
         viewer.display(qs[0])
         from .scene import as_matrix, first_target
 
@@ -88,13 +95,15 @@ def live(robot: Robot, qs: Sequence[np.ndarray], dt: float,
                 say("wbik: no browser connected; not playing")
                 return False
             time.sleep(settle)
-        shown = viewer.animate(qs, dt, speed=speed, fps=fps, targets=targets)
+        shown = viewer.animate(qs, dt, speed=speed, fps=fps, targets=targets,
+                               obstacles=obstacles, near=near, near_geometries=near_geometries)
         played = True
         say(f"wbik: played {(len(qs) - 1) * dt:g} s of run in {shown} frames")
         if hold:
             from .record import build_animation
 
-            viewer.vis.set_animation(build_animation(viewer, qs, dt, fps, targets), play=False)
+            viewer.vis.set_animation(build_animation(viewer, qs, dt, fps, targets, obstacles,
+                                                     near, near_geometries), play=False)
             say("wbik: replay it from the page (Open Controls > Animations); "
                 "Ctrl-C to close the viewer")
             while True:

@@ -36,9 +36,15 @@ def sample(n: int, dt: float, fps: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def build_animation(viewer: Viewer, qs: Sequence[np.ndarray], dt: float,
-                    fps: float = DEFAULT_FPS, targets: Mapping | None = None) -> Animation:
+                    fps: float = DEFAULT_FPS, targets: Mapping | None = None,
+                    obstacles: Mapping | None = None, near: Mapping | None = None,
+                    near_geometries: Mapping | None = None) -> Animation:
     """A Meshcat Animation moving every drawn geometry of ``viewer`` through qs, and the
-    targets given as per-configuration series (moving targets) along.
+    targets given as per-configuration series (moving targets) along; likewise obstacles
+    (name -> (shape, pose series)). ``near`` (obstacle names) and ``near_geometries`` (robot
+    collision geometries given a warning copy by ``Viewer.add_collision_warnings``) map to one
+    bool per configuration: the warning copy is shown (scale 1, the normal copy scale 0) at
+    those frames, switched within a hundredth of a frame so it does not fade in or out.
 
     Each geometry gets position, quaternion and (for scaled or mirrored meshes) scale tracks,
     split as three.js splits a matrix (``scene.decompose``), so mirrored meshes stay right.
@@ -56,6 +62,10 @@ def build_animation(viewer: Viewer, qs: Sequence[np.ndarray], dt: float,
         series = scene.target_series(value, len(qs))
         if series is not None:
             moving[f"{scene.TARGETS}/{scene.node_name(name)}"] = series
+    for name, (_shape, pose) in (obstacles or {}).items():
+        series = scene.target_series(pose, len(qs))
+        if series is not None:
+            moving[f"{scene.OBSTACLES}/{scene.node_name(name)}"] = series
     previous: dict[str, np.ndarray] = {}
 
     def key(at, name, T):
@@ -84,13 +94,49 @@ def build_animation(viewer: Viewer, qs: Sequence[np.ndarray], dt: float,
                 if (frame == frames[0] or frame == frames[-1]) and \
                         not np.allclose(split_scale, 1.0):
                     at[name].set_property("scale", "vector3", split_scale)
+    for name, values in (near or {}).items():
+        node = f"{scene.OBSTACLES}/{scene.node_name(name)}"
+        _switch_keys(anim, viewer, frames, idx, values, {
+            f"{node}/{scene.NORMAL_CHILD}": (scene.SHOWN, scene.HIDDEN),
+            f"{node}/{scene.WARNING_CHILD}": (scene.HIDDEN, scene.SHOWN)})
+    for name, values in (near_geometries or {}).items():
+        if name in viewer._collision_warnings:
+            node = f"{viewer.collision_node(name)}/{scene.WARNING_CHILD}"
+            _switch_keys(anim, viewer, frames, idx, values,
+                         {node: (scene.HIDDEN, scene.SHOWN)})
     return anim
+
+
+def _switch_keys(anim: Animation, viewer: Viewer, frames, idx, values, nodes: dict) -> None:
+    """Scale keys of ``nodes`` (path -> (scale when off, scale when on)) following the flags
+    ``values`` (one per configuration): a key at the first and last frame and a pair of keys
+    at each change, so the scale holds between changes and jumps at them."""
+    if len(values) <= int(max(idx)):
+        return
+    flags = [bool(values[i]) for i in idx]
+
+    def put(frame, on):
+        at = anim.at_frame(viewer.vis, float(frame))
+        for path, scales in nodes.items():
+            at[path].set_property("scale", "vector3", list(scales[on]))
+
+    put(frames[0], flags[0])
+    last = 0  # the frame of the last key
+    for k in range(1, len(flags)):
+        if flags[k] != flags[k - 1]:
+            put(frames[k] - min(0.01, (frames[k] - frames[k - 1]) / 2), flags[k - 1])
+            put(frames[k], flags[k])
+            last = k
+    if last < len(flags) - 1:
+        put(frames[-1], flags[-1])
 
 
 def record_html(robot: Robot, qs: Sequence[np.ndarray], dt: float, path: str | Path,
                 targets: Mapping[str, object] | None = None, show_collision: bool = False,
                 fps: float = DEFAULT_FPS, obstacles: Mapping[str, tuple] | None = None,
-                play: bool = True, camera: tuple | None = None) -> Path:
+                play: bool = True, camera: tuple | None = None,
+                near: Mapping[str, Sequence[bool]] | None = None,
+                near_geometries: Mapping[str, Sequence[bool]] | None = None) -> Path:
     """Write one self-contained HTML file that replays qs (one per dt s) offline.
 
     The page has Meshcat's animation controls (Open Controls > Animations: play, pause,
@@ -98,7 +144,11 @@ def record_html(robot: Robot, qs: Sequence[np.ndarray], dt: float, path: str | P
     is subsampled to ``fps`` frames per second of run time. ``targets`` maps names to
     poses (drawn as triads) or points (spheres), e.g. ``targets_of(setup.tasks)``, or to a
     series of them, one per configuration (a moving target, e.g. from ``TargetLog``);
-    ``obstacles`` maps names to (shape, pose); ``camera`` is (target, eye) in world
+    ``obstacles`` maps names to (shape, pose) or (shape, [pose per configuration]) (a moving
+    obstacle); ``near`` maps obstacle names, and ``near_geometries`` robot collision geometry
+    names (drawn with ``show_collision``), to one bool per configuration: drawn in the
+    warning colour where True (e.g. ``collision_view(setup.scene, record.collision)`` gives
+    all three); ``camera`` is (target, eye) in world
     coordinates, by default framing the robot over the run. Meshes, viewer script and all are
     inlined
     (several MB); the file opens from disk with no server and no network.
@@ -113,14 +163,19 @@ def record_html(robot: Robot, qs: Sequence[np.ndarray], dt: float, path: str | P
             viewer.show_target(name, target)
         for name, (shape, pose) in (obstacles or {}).items():
             viewer.show_obstacle(name, shape, pose)
+        near_geometries = {name: v for name, v in (near_geometries or {}).items() if any(v)}
+        viewer.add_collision_warnings(near_geometries)
         viewer.display(qs[0])
         if camera is None:
             points = [scene.as_matrix(scene.first_target(t))[:3, 3] for t in targets.values()]
+            for _shape, pose in (obstacles or {}).values():
+                series = scene.target_series(pose, len(qs)) or [pose]
+                points += [scene.as_matrix(series[0])[:3, 3], scene.as_matrix(series[-1])[:3, 3]]
             viewer.frame([qs[0], qs[len(qs) // 2], qs[-1]], extra_points=points)
         else:
             viewer.set_camera(*camera)
-        viewer.vis.set_animation(build_animation(viewer, qs, dt, fps, targets), play=play,
-                                 repetitions=1)
+        viewer.vis.set_animation(build_animation(viewer, qs, dt, fps, targets, obstacles, near,
+                                                 near_geometries), play=play, repetitions=1)
         html = viewer.static_html()
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(html, encoding="utf-8")

@@ -1,13 +1,17 @@
 """Scene pieces shared by the live viewer and the HTML recorder: poses, shapes, markers, camera.
 
 Meshcat paths used (under ``/meshcat``): ``pinocchio/visuals`` and ``pinocchio/collisions``
-(Pinocchio's MeshcatVisualizer), ``targets/<name>`` and ``obstacles/<name>`` (ours).
+(Pinocchio's MeshcatVisualizer), ``targets/<name>`` and ``obstacles/<name>`` (ours). An
+obstacle node holds two copies of its shape, ``normal`` and ``warning`` (the warning colour);
+one of them is shown at a time, the other has scale 0 (``set_warning``). A robot collision
+geometry node may get a ``warning`` child the same way (``WARNING_CHILD``).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import meshcat.geometry as mg
 import numpy as np
@@ -21,6 +25,10 @@ OBSTACLES = "obstacles"
 
 TARGET_COLOR = 0xFF8C00  # points: dark orange
 OBSTACLE_COLOR = 0xB0B0B0
+WARNING_COLOR = 0xE8200C  # an obstacle or collision geometry within the influence distance
+WARNING_RGBA = (0.91, 0.13, 0.05, 0.6)
+NORMAL_CHILD, WARNING_CHILD = "normal", "warning"
+SHOWN, HIDDEN = [1.0, 1.0, 1.0], [0.0, 0.0, 0.0]  # scales of the shown and the hidden copy
 COLLISION_RGBA = (1.0, 0.45, 0.1, 0.35)  # collision geometry drawn over the visuals
 VERTICAL_FOV = 75.0  # deg, Meshcat's default PerspectiveCamera
 VIEW_DIRECTION = np.array([1.0, 0.75, 0.45])  # camera sits front-left-above the robot
@@ -110,11 +118,13 @@ def decompose(T: np.ndarray) -> tuple[list[float], list[float], list[float]]:
 # ---- shapes -----------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class Shape:
-    """An obstacle or marker shape. ``kind`` is box, sphere, cylinder or capsule.
+    """An obstacle or marker shape. ``kind`` is box, sphere, cylinder, capsule or mesh.
 
     box: ``size`` (x, y, z) full lengths; sphere: ``radius``; cylinder and capsule: ``radius``
-    and ``length`` (of the straight part, along the shape's z axis). ``color`` is 0xRRGGBB
-    or (r, g, b) in 0..1; ``opacity`` below 1 makes it translucent.
+    and ``length`` (of the straight part, along the shape's z axis); mesh: ``file`` (STL, OBJ
+    or DAE read by the browser; other formats Coal reads are sent as triangles) scaled by
+    ``scale``. ``color`` is 0xRRGGBB or (r, g, b) in 0..1; ``opacity`` below 1 makes it
+    translucent.
     """
 
     kind: str
@@ -123,6 +133,8 @@ class Shape:
     length: float | None = None
     color: int | tuple = OBSTACLE_COLOR
     opacity: float = 1.0
+    file: str | None = None
+    scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
     extra: dict = field(default_factory=dict, compare=False, repr=False)
 
     @classmethod
@@ -141,11 +153,17 @@ class Shape:
     def capsule(cls, radius, length, **kw) -> Shape:
         return cls("capsule", radius=float(radius), length=float(length), **kw)
 
+    @classmethod
+    def mesh(cls, file, scale=(1.0, 1.0, 1.0), **kw) -> Shape:
+        return cls("mesh", file=str(file),
+                   scale=tuple(float(s) for s in np.broadcast_to(scale, 3)), **kw)
+
 
 def as_shape(spec) -> Shape:
     """A Shape from a Shape or a dict such as ``{"type": "box", "size": [0.2, 0.2, 0.4]}``,
     ``{"type": "sphere", "radius": 0.1}``, ``{"type": "capsule", "radius": 0.05,
-    "length": 0.3}`` (optional ``color``, ``opacity``)."""
+    "length": 0.3}``, ``{"type": "mesh", "file": "part.stl", "scale": [1, 1, 1]}`` (optional
+    ``color``, ``opacity``)."""
     if isinstance(spec, Shape):
         shape = spec
     elif isinstance(spec, dict):
@@ -159,16 +177,21 @@ def as_shape(spec) -> Shape:
                 shape = Shape.sphere(d.pop("radius"), **kw)
             elif kind in ("cylinder", "capsule"):
                 shape = getattr(Shape, kind)(d.pop("radius"), d.pop("length"), **kw)
+            elif kind == "mesh":
+                shape = Shape.mesh(d.pop("file"), d.pop("scale", (1.0, 1.0, 1.0)), **kw)
             else:
-                raise WbikError(f"unknown shape type {kind!r}: use box, sphere, cylinder or "
-                                "capsule")
+                raise WbikError(f"unknown shape type {kind!r}: use box, sphere, cylinder, "
+                                "capsule or mesh")
         except KeyError as exc:
             raise WbikError(f"a {kind} shape needs {exc.args[0]!r}") from None
         if d:
             raise WbikError(f"unknown keys for a {kind} shape: {sorted(d)}")
     else:
         raise WbikError(f"a shape is a wbik.viz.Shape or a dict, not {type(spec).__name__}")
-    dims = [shape.radius, shape.length, *(shape.size or ())]
+    if shape.kind == "mesh" and not (shape.file and Path(shape.file).is_file()):
+        raise WbikError(f"mesh file not found: {shape.file}")
+    dims = [shape.radius, shape.length, *(shape.size or ()),
+            *(shape.scale if shape.kind == "mesh" else ())]
     if shape.kind == "box" and (shape.size is None or len(shape.size) != 3):
         raise WbikError("a box needs size = (x, y, z)")
     if any(v is not None and not (math.isfinite(v) and v > 0) for v in dims):
@@ -205,12 +228,34 @@ def shape_parts(shape: Shape) -> list[tuple[str, mg.Geometry, np.ndarray]]:
         return [("box", mg.Box(list(shape.size)), np.eye(4))]
     if shape.kind == "sphere":
         return [("sphere", mg.Sphere(shape.radius), np.eye(4))]
+    if shape.kind == "mesh":
+        return [("mesh", mesh_geometry(shape.file), np.diag([*shape.scale, 1.0]))]
     body = ("cylinder", mg.Cylinder(shape.length, shape.radius), _Y_TO_Z)
     if shape.kind == "cylinder":
         return [body]
     half = shape.length / 2
     return [body, ("cap_top", mg.Sphere(shape.radius), _translation([0, 0, half])),
             ("cap_bottom", mg.Sphere(shape.radius), _translation([0, 0, -half]))]
+
+
+def mesh_geometry(file: str) -> mg.Geometry:
+    """A mesh file as Meshcat geometry: STL, OBJ and DAE files as they are (the browser
+    parses them), any other format Coal reads as its triangles."""
+    suffix = Path(file).suffix.lower()
+    readers = {".stl": mg.StlMeshGeometry, ".obj": mg.ObjMeshGeometry,
+               ".dae": mg.DaeMeshGeometry}
+    try:
+        if suffix in readers:
+            return readers[suffix].from_file(file)
+        import coal
+
+        mesh = coal.MeshLoader().load(str(file), np.ones(3))
+        vertices = np.array(mesh.vertices(), dtype=float)
+        faces = np.array([[t[0], t[1], t[2]] for t in
+                          (mesh.tri_indices(i) for i in range(mesh.num_tris))], dtype=int)
+        return mg.TriangularMeshGeometry(vertices, faces)
+    except Exception as exc:  # noqa: BLE001 (readers raise anything for a bad file)
+        raise WbikError(f"cannot draw mesh {file}: {exc}") from None
 
 
 def triad_parts(size: float) -> list[tuple[str, mg.Geometry, int, np.ndarray]]:
@@ -233,6 +278,22 @@ def draw_shape(vis, shape: Shape) -> None:
     for sub, geom, placement in shape_parts(shape):
         vis[sub].set_object(geom, mat)
         vis[sub].set_transform(placement)
+
+
+def draw_obstacle(vis, shape: Shape, warning_color=WARNING_COLOR) -> None:
+    """An obstacle under the node ``vis``: its shape (``normal``, shown) and a copy in the
+    warning colour (``warning``, hidden by scale 0)."""
+    vis.delete()
+    draw_shape(vis[NORMAL_CHILD], shape)
+    draw_shape(vis[WARNING_CHILD], replace(shape, color=warning_color,
+                                           opacity=max(shape.opacity, 0.6)))
+    set_warning(vis, False)
+
+
+def set_warning(vis, on: bool) -> None:
+    """Show the warning copy of the obstacle under ``vis`` (True) or its normal look."""
+    vis[NORMAL_CHILD].set_property("scale", HIDDEN if on else SHOWN)
+    vis[WARNING_CHILD].set_property("scale", SHOWN if on else HIDDEN)
 
 
 def draw_target(vis, target, size: float = 0.1, color=TARGET_COLOR) -> None:

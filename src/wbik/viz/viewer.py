@@ -44,6 +44,7 @@ class Viewer:
         self.robot = robot
         self.show_collision = bool(show_collision and robot.collision_model is not None)
         self._closed = False
+        self._collision_warnings: set[str] = set()
         self._server = ServerProcess(host)
         try:
             with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL itself
@@ -156,14 +157,70 @@ class Viewer:
 
     def show_obstacle(self, name: str, shape, pose=None) -> None:
         """Draw an obstacle: ``shape`` a wbik.viz.Shape or a dict (see ``as_shape``), ``pose``
-        an SE3, 4x4, (position, quat_wxyz), 3-vector or None (world origin)."""
+        an SE3, 4x4, (position, quat_wxyz), 3-vector or None (world origin); a series of
+        poses: the first. It gets a hidden warning-coloured copy (``set_near``)."""
         shape = scene.as_shape(shape)
         node = self.vis[scene.OBSTACLES][scene.node_name(name)]
 
         def draw():
-            scene.draw_shape(node, shape)
-            node.set_transform(scene.as_matrix(pose))
+            scene.draw_obstacle(node, shape)
+            node.set_transform(scene.as_matrix(scene.first_target(pose) if pose is not None
+                                               else None))
         self._request(draw)
+
+    def set_near(self, name: str, near: bool = True) -> None:
+        """Draw the obstacle ``name`` in the warning colour (True) or its own (False)."""
+        self._request(scene.set_warning, self.vis[scene.OBSTACLES][scene.node_name(name)],
+                      bool(near))
+
+    def collision_node(self, geometry: str) -> str:
+        """The Meshcat path (under the viewer) of the robot collision geometry named so."""
+        import pinocchio as pin
+
+        model = self.robot.collision_model
+        if model is None or not model.existGeometryName(geometry):
+            raise ViewerError(f"no collision geometry named {geometry!r}")
+        obj = model.geometryObjects[model.getGeometryId(geometry)]
+        return self.pin_viz.getViewerNodeName(obj, pin.GeometryType.COLLISION)
+
+    def add_collision_warnings(self, geometries) -> list[str]:
+        """Give the named robot collision geometries a hidden warning-coloured copy (drawn
+        over them, see ``set_collision_near``); only with ``show_collision``. Returns the
+        names that got one."""
+        import coal
+        import meshcat.geometry as mg
+
+        if not self.show_collision:
+            return []
+        r, g, b, a = scene.WARNING_RGBA
+        mat = mg.MeshBasicMaterial(color=scene.color_int((r, g, b)), opacity=a,
+                                   transparent=True, depthTest=False, depthWrite=False)
+        model = self.robot.collision_model
+        done = []
+        for name in geometries:
+            if not model.existGeometryName(name):
+                continue
+            obj = model.geometryObjects[model.getGeometryId(name)]
+            if isinstance(obj.geometry, coal.ShapeBase):
+                geom = self.pin_viz.loadPrimitive(obj)
+            else:
+                geom = self.pin_viz.loadMeshFromFile(obj)
+            if not isinstance(geom, mg.Geometry):
+                continue
+            node = self.vis[self.collision_node(name)][scene.WARNING_CHILD]
+            self._request(lambda node=node, geom=geom: (
+                node.set_object(geom, mat), node.set_property("scale", scene.HIDDEN)))
+            done.append(name)
+        self._collision_warnings.update(done)
+        return done
+
+    def set_collision_near(self, geometry: str, near: bool = True) -> None:
+        """Show (True) or hide the warning copy of a robot collision geometry (one made by
+        ``add_collision_warnings``)."""
+        if geometry not in self._collision_warnings:
+            return
+        node = self.vis[self.collision_node(geometry)][scene.WARNING_CHILD]
+        self._request(node.set_property, "scale", scene.SHOWN if near else scene.HIDDEN)
 
     def remove(self, name: str) -> None:
         """Remove a target or obstacle drawn under ``name``."""
@@ -205,14 +262,19 @@ class Viewer:
 
     # ---- playback ---------------------------------------------------------------------------
     def animate(self, qs: Sequence[np.ndarray], dt: float, speed: float = 1.0,
-                fps: float = DEFAULT_FPS, targets: dict | None = None) -> int:
+                fps: float = DEFAULT_FPS, targets: dict | None = None,
+                obstacles: dict | None = None, near: dict | None = None,
+                near_geometries: dict | None = None) -> int:
         """Play the configurations qs (one per ``dt`` s) at ``speed`` times real time.
 
         At most ``fps`` displays per second: at each display the configuration due at that
         wall-clock time is shown (ticks in between are skipped, a slow display drops frames
         rather than slowing the replay); the last configuration is always shown. ``targets``
         maps names of targets drawn with ``show_target`` to per-configuration series (moving
-        targets), moved along. Returns the number of displays.
+        targets), moved along; ``obstacles`` maps names of obstacles drawn with
+        ``show_obstacle`` to (shape, pose series) (moving obstacles, moved along), ``near``
+        obstacle names and ``near_geometries`` robot collision geometry names to one bool per
+        configuration: warning colour at those shown. Returns the number of displays.
         """
         if not len(qs):
             return 0
@@ -224,6 +286,15 @@ class Viewer:
             series = scene.target_series(value, len(qs))
             if series is not None:
                 moving[scene.node_name(name)] = series
+        moving_obstacles = {}
+        for name, (_shape, pose) in (obstacles or {}).items():
+            series = scene.target_series(pose, len(qs))
+            if series is not None:
+                moving_obstacles[scene.node_name(name)] = series
+        flags = {name: list(v) for name, v in (near or {}).items() if len(v) == len(qs)}
+        geometry_flags = {name: list(v) for name, v in (near_geometries or {}).items()
+                          if len(v) == len(qs)}
+        shown_near: dict = {}
         period = 1.0 / fps
         start = time.perf_counter()
         shown = 0
@@ -234,6 +305,15 @@ class Viewer:
             for name, series in moving.items():
                 self._request(self.vis[scene.TARGETS][name].set_transform,
                               scene.as_matrix(series[i]))
+            for name, series in moving_obstacles.items():
+                self._request(self.vis[scene.OBSTACLES][name].set_transform,
+                              scene.as_matrix(series[i]))
+            for kind, table, setter in (("o", flags, self.set_near),
+                                        ("g", geometry_flags, self.set_collision_near)):
+                for name, values in table.items():
+                    if shown_near.get((kind, name)) != bool(values[i]):  # only on a change
+                        setter(name, bool(values[i]))
+                        shown_near[(kind, name)] = bool(values[i])
             shown += 1
             if i == last:
                 return shown
