@@ -23,6 +23,10 @@ tasks:
     target: {relative: true, position: [-0.05, 0.6, 0.0]}
     motion: {type: interpolate, duration: 2.0}
   - {type: posture, weight: 1.0e-4}
+constraints:
+  # at full speed the arms whip round each other and the base swings: 30 % keeps each tick's
+  # step small, so the rows' linearisation and the feet's hold both stay accurate
+  velocity_limits: {scale: 0.3}
 collisions:
   self: true
   safety_distance: 0.01

@@ -165,10 +165,7 @@ def test_talos_hands_never_cross_any_enabled_pair(tmp_path, solver):
         start = data.oMf[f].copy()
         for q in qs:
             pin.framesForwardKinematics(robot.model, data, q)
-            # Feet are weighted tasks here (hard contacts are a later feature); with the arms
-            # jammed against each other they give ~0.1-0.3 mm, not the 1e-4 m the hard
-            # contacts will hold.
-            assert np.linalg.norm(data.oMf[f].translation - start.translation) < 5e-4, foot
+            assert np.linalg.norm(data.oMf[f].translation - start.translation) < 1e-4, foot
     assert record.summary()["solver_failures"] == 0
     if solver == "weighted":  # the twin without avoidance: the hands go through
         def no_collisions(cfg):

@@ -182,18 +182,31 @@ class CollisionScene:
         callback = pin.CollisionCallBackCollect(geometry, gdata, False)
         self._broad.collide(callback)
         candidates = sorted(int(k) for k in callback.pair_indexes)
+        self.last = self._narrow(conf, candidates, self.influence_distance)
+        self._cache_key = key
+        return self.last
+
+    def pair_distances(self, conf: Configuration, pairs) -> Distances:
+        """Distances and rows of the given pairs (indices into ``pairs``) at conf (updated),
+        whatever their distance; no broad phase, no cache."""
+        pin.updateGeometryPlacements(self.model, conf.data, self.geometry, self.geometry_data)
+        self._cache_key = None  # the placements no longer match the cached configuration
+        return self._narrow(conf, [int(k) for k in pairs], np.inf)
+
+    def _narrow(self, conf, candidates, below) -> Distances:
+        """Coal's distance for each candidate pair (placements up to date); those below
+        ``below`` kept, with their rows."""
+        geometry, gdata = self.geometry, self.geometry_data
         found, d, pa, pb, n = [], [], [], [], []
         for k in candidates:
             result = pin.computeDistance(geometry, gdata, k)
-            if result.min_distance < self.influence_distance:
+            if result.min_distance < below:
                 found.append(k)
                 d.append(result.min_distance)
                 pa.append(result.getNearestPoint1())
                 pb.append(result.getNearestPoint2())
                 n.append(result.normal)
-        self.last = self._assemble(data, found, d, pa, pb, n)
-        self._cache_key = key
-        return self.last
+        return self._assemble(conf.data, found, d, pa, pb, n)
 
     def _assemble(self, data, found, d, pa, pb, n) -> Distances:
         K, nv = len(found), self.model.nv
@@ -216,14 +229,6 @@ class CollisionScene:
                 centre = self.geometry_data.oMg[self.pairs[k][1]].translation
                 approach[i] = -n[i] @ (v + np.cross(w, pb[i] - centre))
         return Distances(pair, np.array(d), pa, pb, n, rows, approach)
-
-    def pair_distances(self, conf: Configuration, pairs: np.ndarray) -> np.ndarray:
-        """The signed distances of the given pairs (indices into ``pairs``) at conf."""
-        geometry, gdata = self.geometry, self.geometry_data
-        pin.updateGeometryPlacements(self.model, conf.data, geometry, gdata)
-        self._cache_key = None  # the placements no longer match the cached configuration
-        return np.array([pin.computeDistance(geometry, gdata, int(k)).min_distance
-                         for k in pairs])
 
     def all_distances(self, conf: Configuration) -> np.ndarray:
         """Every watched pair's signed distance at conf (no broad phase; for checks)."""

@@ -17,9 +17,9 @@ the solvers relax them in elastic mode and report it, rather than fail the tick.
 A row is the distance's linearisation at the closest features. Between convex hulls (and
 meshes) the distance is only piecewise smooth: when two hulls slide along each other the
 closest features change within a tick and the distance can fall a few millimetres below
-what the row predicts. So after the solve, the pairs near d_s are checked at the end of the
-step and the step is shortened (``limit_step``) until none ends below d_s (or below where
-it started, if already inside).
+what the row predicts. So the rows aim ``ROW_MARGIN`` outside d_s, and after the solve the
+pairs near d_s are checked at the end of the step, which is shortened (``limit_step``) if
+one would end inside d_s.
 """
 
 from __future__ import annotations
@@ -73,30 +73,39 @@ class CollisionAvoidance:
         D = scene.distances(conf)
         ds, di = scene.safety_distance, scene.influence_distance
         aim = ds + ROW_MARGIN
-        # closing allowed down to the aim; between d_s and the aim a pair may not close;
-        # inside d_s it must open (a pair there at the start, or after a relaxed tick)
-        gap = np.where(D.d >= aim, D.d - aim, np.minimum(D.d - ds, 0.0))
+        # Closing is allowed down to the aim. Between the aim and d_s less the step check's
+        # tolerance a pair may not close (the step check lets it end that far inside d_s);
+        # deeper inside it must open (a pair there at the start, or after a relaxed tick).
+        gap = np.where(D.d >= aim, D.d - aim,
+                       np.where(D.d >= ds - STEP_TOLERANCE, 0.0, D.d - ds))
         self._rows = D.rows
         self._lower = dt * (D.approach - self.gain * gap / (di - aim))
         self.labels = [scene.pair_names[k] for k in D.pair]
         return self._rows, self._lower, np.full(len(D), INF)
 
-    def limit_step(self, conf: Configuration, dq: np.ndarray) -> float:
-        """The largest of STEP_FRACTIONS f such that q (+) f dq keeps every pair near d_s
-        above d_s - STEP_TOLERANCE, or above its distance d if already below that (the last
-        rows' distances; 1 when no pair is near)."""
-        scene = self.scene
-        D = scene.distances(conf)
-        near = D.d < scene.safety_distance + CHECK_BAND
-        if not near.any():
-            return 1.0
-        floor = np.minimum(D.d[near], scene.safety_distance - STEP_TOLERANCE)
+    def _floor(self, D):
+        """The near pairs of D and the distance each may not end below: d_s less the
+        tolerance, or where it is if already deeper."""
+        ds = self.scene.safety_distance
+        near = np.flatnonzero(D.d < ds + CHECK_BAND)
+        return near, np.minimum(D.d[near], ds - STEP_TOLERANCE)
+
+    def _at_end(self, conf, dq, pairs, fraction=1.0):
         if self._trial is None:
-            self._trial = Configuration(scene.robot)
+            self._trial = Configuration(self.scene.robot)
+        self._trial.update(pin.integrate(self.scene.model, conf.q, fraction * dq))
+        return self.scene.pair_distances(self._trial, pairs)
+
+    def limit_step(self, conf: Configuration, dq: np.ndarray) -> float:
+        """The largest of STEP_FRACTIONS f such that q (+) f dq keeps every near pair above
+        its floor (see ``_floor``; 1 when no pair is near)."""
+        D = self.scene.distances(conf)
+        near, floor = self._floor(D)
+        if not len(near):
+            return 1.0
         best, best_margin = 0.0, -np.inf
         for fraction in STEP_FRACTIONS:
-            self._trial.update(pin.integrate(scene.model, conf.q, fraction * dq))
-            margin = float(np.min(scene.pair_distances(self._trial, D.pair[near]) - floor))
+            margin = float(np.min(self._at_end(conf, dq, D.pair[near], fraction).d - floor))
             if margin >= 0:
                 return fraction
             if margin > best_margin:  # a moving obstacle may leave no fraction clear

@@ -89,11 +89,9 @@ class HierarchicalSolver:
             return solve_constrained(backend, H, g, lb, ub, rows, E, E @ dq)
         return solve_constrained(backend, H, g, lb, ub, rows)
 
-    def solve(self, conf: Configuration, dt: float) -> np.ndarray:
-        check_dt(dt)
-        t0 = time.perf_counter()
-        self.stack.bounds(conf, dt, self._lb, self._ub)
-        rows = self.stack.constraint_rows(conf, dt)
+    def _solve_levels(self, conf, dt, rows):
+        """(step, relaxed rows) of the level QPs in turn; the step None if the highest
+        level failed. Records each level's outcome in ``_trace``."""
         dq, kept, relaxed = None, [], {}  # kept: rows of the levels solved so far
         trace = self._trace = []
         for k, level in enumerate(self.level_stacks):
@@ -116,7 +114,15 @@ class HierarchicalSolver:
             if k < len(self.level_stacks) - 1:
                 A = level.least_squares()[0]
                 kept.append(A[np.any(A != 0, axis=1)])  # zero rows (weight 0) constrain nothing
+        return dq, relaxed
+
+    def solve(self, conf: Configuration, dt: float) -> np.ndarray:
+        check_dt(dt)
+        t0 = time.perf_counter()
+        self.stack.bounds(conf, dt, self._lb, self._ub)
+        rows = self.stack.constraint_rows(conf, dt)
         report = self.report
+        dq, relaxed = self._solve_levels(conf, dt, rows)
         report.relaxed = relaxed
         if dq is not None:
             self._dq = np.minimum(np.maximum(dq, self._lb), self._ub)
