@@ -247,9 +247,10 @@ def generate_srdf(spec: str | Path | dict, samples: int = 10000, *, out: str | P
     jobs: processes that sample, this one included (J - 1 workers in a process pool, each
     loading the robot itself; this process takes chunks from the end of the queue meanwhile).
     1: no pool. None (default): every core, unless this process's first chunk shows that the
-    whole sampling takes less than about 1.5 times what starting a worker does (loading the
-    robot): then the workers could not pay for themselves and this process samples alone.
-    The result is the same whatever the number of jobs.
+    rest of the sampling would take less than 3 times what starting a worker does (loading
+    the robot): then the workers, which compete for the cores while they start, would save
+    little or nothing, and this process samples alone (on 2 cores that is the case for up to
+    ~20000 samples of talos). The result is the same whatever the number of jobs.
     """
     start = time.perf_counter()
     if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
@@ -300,7 +301,7 @@ def generate_srdf(spec: str | Path | dict, samples: int = 10000, *, out: str | P
             first_seed, first = todo.pop(0)
             counts += sampler.run(first_seed, first)
             rest = (time.perf_counter() - t0) / first * (samples - first)
-            jobs = _cores() if rest > 1.5 * startup else 1
+            jobs = _cores() if rest > 3 * startup else 1
         used = min(int(jobs), len(chunks))
         if jobs > 1 and len(todo) > 1:
             counts += _pooled(sampler, todo, int(jobs) - 1,
