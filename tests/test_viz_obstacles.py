@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import umsgpack
+from PIL import Image
 from click.testing import CliRunner
 
 import wbik
@@ -221,4 +222,12 @@ def test_scene_tree_has_the_obstacles_and_switches_colour(browser, wall_replay, 
         i = idx[k]
         scale = browser.run("return viewer.scene_tree.find(['meshcat', 'obstacles', 'wall', "
                             "'warning']).object.scale.toArray();")
-        assert np.allclose(scale, 1.0 if near[i] else 0.0, atol=1e-6), (i, scale)
+        assert np.allclose(scale, 1.0 if near[i] else 0.0, atol=0.01), (i, scale)  # shown or not
+        browser.set_visible(["Grid"], False)
+        shot = np.asarray(Image.open(browser.screenshot(tmp_path / f"wall_{k}.png"))
+                          .convert("RGB"), dtype=int)
+        red = ((shot[..., 0] > 150) & (shot[..., 1] < 80) & (shot[..., 2] < 80)).sum()
+        if near[i]:  # the wall is drawn red, and it fills a good part of the view
+            assert red > 0.05 * shot.shape[0] * shot.shape[1], red
+        else:
+            assert red < 0.005 * shot.shape[0] * shot.shape[1], red
