@@ -144,6 +144,8 @@ def test_the_result_does_not_depend_on_jobs(generated, tmp_path):
     assert single.jobs == 1 and report.jobs == 2
     assert single.entries == report.entries and single.collisions == report.collisions
     assert (tmp_path / "one.srdf").read_text() == path.read_text()
+    auto = generate_srdf("panda", SAMPLES, seed=1)  # jobs chosen from the first chunk's time
+    assert auto.entries == report.entries and auto.collisions == report.collisions
     other_seed = generate_srdf("panda", SAMPLES, seed=2, jobs=1)
     assert other_seed.collisions != single.collisions
 

@@ -300,11 +300,11 @@ def generate_srdf(spec: str | Path | dict, samples: int = 10000, *, out: str | P
         if jobs is None:  # auto: time the first chunk here, then decide
             first_seed, first = todo.pop(0)
             counts += sampler.run(first_seed, first)
-            rest = (time.perf_counter() - t0) / first * (samples - first)
-            jobs = _cores() if rest > 3 * startup else 1
-        used = min(int(jobs), len(chunks))
+            remaining = (time.perf_counter() - t0) / first * (samples - first)
+            jobs = _cores() if remaining > 3 * startup else 1
         if jobs > 1 and len(todo) > 1:
-            counts += _pooled(sampler, todo, int(jobs) - 1,
+            used = min(int(jobs), len(todo))
+            counts += _pooled(sampler, todo, used - 1,
                               (spec, exact_meshes, pairs, pair_link, len(candidates)))
         else:
             for s, n in todo:
