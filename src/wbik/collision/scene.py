@@ -33,6 +33,13 @@ DEFAULT_SAFETY_DISTANCE = 0.01  # m
 DEFAULT_INFLUENCE_DISTANCE = 0.05  # m
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a x b of two K x 3 arrays (np.cross costs twice as much on small arrays)."""
+    return np.column_stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
+                            a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                            a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]])
+
+
 @dataclass
 class Distances:
     """The pairs within the influence distance at one configuration (K of them).
@@ -181,7 +188,7 @@ class CollisionScene:
         self._broad.update(False)
         callback = pin.CollisionCallBackCollect(geometry, gdata, False)
         self._broad.collide(callback)
-        candidates = sorted(int(k) for k in callback.pair_indexes)
+        candidates = list(callback.pair_indexes)
         self.last = self._narrow(conf, candidates, self.influence_distance)
         self._cache_key = key
         return self.last
@@ -196,39 +203,38 @@ class CollisionScene:
     def _narrow(self, conf, candidates, below) -> Distances:
         """Coal's distance for each candidate pair (placements up to date); those below
         ``below`` kept, with their rows."""
-        geometry, gdata = self.geometry, self.geometry_data
-        found, d, pa, pb, n = [], [], [], [], []
+        geometry, gdata, distance = self.geometry, self.geometry_data, pin.computeDistance
+        found = []
         for k in candidates:
-            result = pin.computeDistance(geometry, gdata, k)
+            result = distance(geometry, gdata, k)
             if result.min_distance < below:
-                found.append(k)
-                d.append(result.min_distance)
-                pa.append(result.getNearestPoint1())
-                pb.append(result.getNearestPoint2())
-                n.append(result.normal)
-        return self._assemble(conf.data, found, d, pa, pb, n)
+                found.append((k, result.min_distance, result.getNearestPoint1(),
+                              result.getNearestPoint2(), result.normal))
+        return self._assemble(conf.data, found)
 
-    def _assemble(self, data, found, d, pa, pb, n) -> Distances:
+    def _assemble(self, data, found) -> Distances:
         K, nv = len(found), self.model.nv
         if not K:
             empty = np.zeros((0, 3))
             return Distances(np.zeros(0, dtype=int), np.zeros(0), empty, empty, empty,
                              np.zeros((0, nv)), np.zeros(0))
-        pair = np.array(found)
-        pa, pb, n = np.array(pa), np.array(pb), np.array(n)
+        pair = np.fromiter((f[0] for f in found), dtype=int, count=K)
+        d = np.fromiter((f[1] for f in found), dtype=float, count=K)
+        pa, pb, n = (np.array([f[i] for f in found]) for i in (2, 3, 4))
         # n . v(p) = n . v_origin + (p x n) . omega, from the world-frame joint Jacobians
         J = data.J
-        rows = (np.hstack([n, np.cross(pb, n)]) @ J) * self._support[self._joint_b[pair]] \
-            - (np.hstack([n, np.cross(pa, n)]) @ J) * self._support[self._joint_a[pair]]
+        rows = (np.hstack([n, _cross(pb, n)]) @ J) * self._support[self._joint_b[pair]] \
+            - (np.hstack([n, _cross(pa, n)]) @ J) * self._support[self._joint_a[pair]]
         approach = np.zeros(K)
-        for i, k in enumerate(pair):  # an obstacle's own twist closes (or opens) the pair
+        for i, k in enumerate(pair) if self._obstacle_of else ():
             obstacle = self._obstacle_of.get(self.pairs[k][1])
             if obstacle is not None and obstacle.feedforward is not None:
+                # an obstacle's own twist closes (or opens) the pair
                 v = obstacle.feedforward[:3]  # a position path gives no angular part
                 w = obstacle.feedforward[3:6] if len(obstacle.feedforward) == 6 else v * 0
                 centre = self.geometry_data.oMg[self.pairs[k][1]].translation
                 approach[i] = -n[i] @ (v + np.cross(w, pb[i] - centre))
-        return Distances(pair, np.array(d), pa, pb, n, rows, approach)
+        return Distances(pair, d, pa, pb, n, rows, approach)
 
     def all_distances(self, conf: Configuration) -> np.ndarray:
         """Every watched pair's signed distance at conf (no broad phase; for checks)."""
