@@ -8,6 +8,7 @@ import csv
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import coal
 import numpy as np
@@ -16,6 +17,7 @@ import pytest
 
 import wbik
 from wbik.config.build import build_setup
+from wbik.config.schema import CollisionTaskSpec
 from wbik.config.load import read_config
 from wbik.loop import run_setup
 from wbik.output import coordinate_names, write_trajectory
@@ -297,3 +299,98 @@ def test_wbik_ik_with_self_collision_checks_the_solution(robots):
     scene = wbik.CollisionScene(robot)
     d = self_distances(robot, [np.array(out["q"])], scene.pair_names)
     assert d.min() >= scene.safety_distance - 1e-4
+
+
+# ---- every obstacle shape, fixed or carried ------------------------------------------------
+def mesh_file():
+    """An STL that example-robot-data ships (the panda's hand)."""
+    import example_robot_data
+    root = Path(example_robot_data.getModelPath("panda_description/urdf/panda.urdf"))
+    found = sorted(root.glob("**/panda_description/meshes/collision/hand.stl"))
+    if not found:
+        pytest.skip("no panda hand STL in example-robot-data")
+    return found[0]
+
+
+SHAPES = {
+    "box": ({"size": [0.1, 0.2, 0.3]}, lambda: coal.Box(0.1, 0.2, 0.3)),
+    "sphere": ({"radius": 0.08}, lambda: coal.Sphere(0.08)),
+    "cylinder": ({"radius": 0.05, "length": 0.3}, lambda: coal.Cylinder(0.05, 0.3)),
+    "capsule": ({"radius": 0.05, "length": 0.3}, lambda: coal.Capsule(0.05, 0.3)),
+}
+
+
+@pytest.mark.parametrize("shape", [*SHAPES, "plane", "mesh"])
+def test_obstacle_distances_match_coal_for_every_shape(robots, shape):
+    robot = robots("panda")
+    pose = pin.SE3(pin.exp3(np.array([0.2, -0.3, 0.1])), np.array([0.45, 0.1, 0.45]))
+    if shape in SHAPES:
+        kwargs, reference = SHAPES[shape][0], SHAPES[shape][1]()
+    elif shape == "plane":
+        kwargs, reference = {"normal": [0, 0, 1]}, coal.Halfspace(np.array([0, 0, 1.0]), 0.0)
+        pose = pin.SE3(np.eye(3), np.array([0, 0, 0.35]))
+    else:
+        path = mesh_file()
+        kwargs = {"file": str(path)}
+        mesh = coal.MeshLoader().load(str(path), np.ones(3))
+        mesh.buildConvexHull(True, "Qt")
+        reference = mesh.convex
+    obstacle = wbik.Obstacle("o", shape, pose, **kwargs)
+    scene = wbik.CollisionScene(robot, [obstacle], self_collision=False,
+                                influence_distance=0.3)
+    rng = np.random.default_rng(1)
+    conf = wbik.Configuration(robot)
+    for _ in range(5):
+        q = robot.random_configuration(rng)
+        conf.update(q)
+        D = scene.distances(conf)
+        expected = distances_to(robot, [q], reference, [pose])[0]
+        got = D.d.min() if len(D) else np.inf
+        if expected < 0.3:
+            assert np.isclose(got, expected, atol=1e-6), (shape, got, expected)
+        else:
+            assert got == np.inf
+
+
+def test_carried_obstacle_moves_with_its_frame(robots):
+    """A tool held by the hand: it follows the hand, and is not paired with the hand."""
+    robot = robots("panda")
+    offset = pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.15]))
+    tool = wbik.Obstacle("tool", "capsule", offset, radius=0.02, length=0.1, frame="panda_hand")
+    scene = wbik.CollisionScene(robot, [tool], self_collision=False, influence_distance=1.0)
+    hand_link = robot.model.frames[robot.frame_id("panda_hand")].parentJoint
+    assert all(scene.geometry.geometryObjects[a].parentJoint != hand_link
+               for a, _ in scene.pairs)
+    conf = wbik.Configuration(robot, robot.random_configuration(np.random.default_rng(2)))
+    scene.distances(conf)
+    index = scene.obstacle_geometries()[0][1]
+    expected = conf.frame_pose(robot.frame_id("panda_hand")) * offset
+    assert np.allclose(scene.geometry_data.oMg[index].homogeneous, expected.homogeneous)
+
+
+def test_gain_that_could_jump_the_safety_distance_in_one_tick_is_refused(tmp_path):
+    """The damper's allowed closing per tick, gain * dt, must stay below d_i - d_s (a peer
+    that divides by dt lets a pair close many times its margin in one tick)."""
+    path = tmp_path / "fast.yaml"
+    path.write_text("robot: panda\ndt: 0.1\ntasks: [{type: posture}]\n"
+                    "collisions: {gain: 1.0, safety_distance: 0.01, influence_distance: 0.05}\n")
+    res = subprocess.run([sys.executable, "-m", "wbik", "check", str(path)],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2 and "could cross the safety distance" in res.stderr, res.stderr
+
+
+def test_soft_collision_cost_keeps_the_hand_off_the_wall(tmp_path):
+    """hard: false and a collision task: a cost instead of the rows; it still keeps the hand
+    clearly farther from the wall than the run without it."""
+    def soft(cfg):
+        cfg.collisions.hard = False
+        cfg.tasks.append(CollisionTaskSpec(type="collision", margin=0.05, weight=100.0))
+    setup, record, _, qs = run_config("panda_obstacle.yaml", tmp_path, soft)
+    assert not setup.stack.has_rows
+    d = distances_to(setup.robot, qs[::10], WALL[0], [WALL[1]] * len(qs[::10]))
+
+    def no_collisions(cfg):
+        cfg.collisions = None
+    _, _, _, free = run_config("panda_obstacle.yaml", tmp_path, no_collisions)
+    d_free = distances_to(setup.robot, free[::10], WALL[0], [WALL[1]] * len(free[::10]))
+    assert d.min() > d_free.min() + 0.05

@@ -36,7 +36,6 @@ DEFAULT_GAIN = 1.0  # m/s: the closing speed allowed at the influence distance
 ROW_MARGIN = 0.002  # m: the rows aim this far outside d_s, room for their linearisation error
 CHECK_BAND = 0.005  # m: pairs within d_s + this are checked at the end of each step
 STEP_TOLERANCE = 2e-4  # m a checked pair may end below d_s (solver and GJK tolerances)
-STEP_FRACTIONS = (1.0, 0.5, 0.25, 0.125, 0.0)  # tried in turn by limit_step
 
 
 class CollisionAvoidance:
@@ -97,20 +96,26 @@ class CollisionAvoidance:
         return self.scene.pair_distances(self._trial, pairs)
 
     def limit_step(self, conf: Configuration, dq: np.ndarray) -> float:
-        """The largest of STEP_FRACTIONS f such that q (+) f dq keeps every near pair above
-        its floor (see ``_floor``; 1 when no pair is near)."""
+        """The fraction f of the step dq such that q (+) f dq keeps every near pair above its
+        floor (see ``_floor``): 1 when the full step does (or no pair is near); else the
+        fraction at which the worst pair's distance, interpolated between the start and the
+        full step, meets its floor, less a tenth, if that holds; else 0."""
         D = self.scene.distances(conf)
         near, floor = self._floor(D)
         if not len(near):
             return 1.0
-        best, best_margin = 0.0, -np.inf
-        for fraction in STEP_FRACTIONS:
-            margin = float(np.min(self._at_end(conf, dq, D.pair[near], fraction).d - floor))
+        pairs, start = D.pair[near], D.d[near]
+        end = self._at_end(conf, dq, pairs).d
+        if np.all(end >= floor):
+            return 1.0
+        falling = end < floor
+        fraction = 0.9 * float(np.min((start[falling] - floor[falling]) /
+                                      (start[falling] - end[falling])))
+        if fraction > 0:
+            margin = np.min(self._at_end(conf, dq, pairs, fraction).d - floor)
             if margin >= 0:
                 return fraction
-            if margin > best_margin:  # a moving obstacle may leave no fraction clear
-                best, best_margin = fraction, margin
-        return best
+        return 0.0
 
     def active_rows(self, dq: np.ndarray, tolerance: float = 1e-9) -> int:
         """How many of the last tick's rows the step dq holds at their bound."""
