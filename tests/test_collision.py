@@ -394,3 +394,68 @@ def test_soft_collision_cost_keeps_the_hand_off_the_wall(tmp_path):
     _, _, _, free = run_config("panda_obstacle.yaml", tmp_path, no_collisions)
     d_free = distances_to(setup.robot, free[::10], WALL[0], [WALL[1]] * len(free[::10]))
     assert d.min() > d_free.min() + 0.05
+
+
+# ---- every back end, every output ----------------------------------------------------------
+@pytest.mark.parametrize("backend", ["proxsuite", "quadprog"])
+def test_back_ends_agree_on_collision_rows(robots, backend):
+    """The same ticks of panda_obstacle.yaml (rows active against the wall) with daqp and
+    another back end give the same steps."""
+    def with_backend(name):
+        def edit(cfg):
+            cfg.solver.backend = name
+            cfg.duration = 1.5
+        return edit
+    cfg, src = read_config(CONFIGS / "panda_obstacle.yaml")
+    with_backend("daqp")(cfg)
+    ref = build_setup(cfg, src)
+    cfg, src = read_config(CONFIGS / "panda_obstacle.yaml")
+    with_backend(backend)(cfg)
+    other = build_setup(cfg, src)
+    active = 0
+    for k in range(1, 301):
+        for s in (ref, other):
+            s.on_tick(k * s.dt, s.configuration)
+        dq_ref = ref.solver.solve(ref.configuration, ref.dt)
+        dq = other.solver.solve(ref.configuration, ref.dt)  # at the same configuration
+        rows = ref.stack.qp.constraints
+        assert np.all(rows.C @ dq >= rows.l - 1e-8), k  # every row holds
+        assert np.allclose(dq, dq_ref, atol=1e-6), (k, np.abs(dq - dq_ref).max())
+        active += ref.stack.constraints[-1].active_rows(dq_ref) > 0
+        ref.configuration.integrate(dq_ref)
+    assert active > 50
+
+
+@pytest.mark.parametrize("solver", ["weighted", "hierarchical"])
+def test_relaxed_rows_are_reported_per_level(solver):
+    """A start inside the safety distance at low speed: the first tick relaxes the ball's
+    rows, in the step report and in levels()."""
+    cfg, src = read_config(CONFIGS / "panda_moving_obstacle.yaml")
+    ball = cfg.collisions.obstacles[0]
+    ball.motion, ball.position = None, [0.31, 0.0, 0.43]
+    cfg.constraints.velocity_limits.scale = 0.05
+    if solver == "hierarchical":
+        cfg.tasks[1].priority = 1
+        cfg.solver.type = "hierarchical"
+    s = build_setup(cfg, src)
+    s.solver.solve(s.configuration, s.dt)
+    relaxed = s.solver.report.relaxed
+    assert relaxed and all("obstacle:ball" in name for name in relaxed)
+    assert s.solver.report.ok and s.solver.report.status == "relaxed"
+    levels = s.solver.levels()
+    assert levels[0].relaxed == relaxed
+    assert all(not lv.relaxed for lv in levels[1:])  # the levels below keep to it
+
+
+def test_out_and_plot_carry_the_distances(tmp_path):
+    out, png = tmp_path / "run.csv", tmp_path / "run.png"
+    res = subprocess.run([sys.executable, "-m", "wbik", "run", str(CONFIGS / "panda_obstacle.yaml"),
+                          "--duration", "0.5", "--out", str(out), "--plot", str(png), "--quiet"],
+                         capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    with out.open() as f:
+        rows = list(csv.DictReader(f))
+    d = [float(r["collision.min_distance"]) for r in rows]
+    assert len(d) == 101 and all(np.isnan(v) or v >= 0.009 for v in d)
+    assert any(not np.isnan(v) for v in d)
+    assert png.stat().st_size > 10_000

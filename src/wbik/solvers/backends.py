@@ -86,6 +86,12 @@ class ProxsuiteBackend:
             qp = self._proxqp.dense.QP(n, n_eq, n_in, box)
             qp.settings.eps_abs = self._eps
             qp.settings.eps_rel = 0.0
+            # Warm-started from the last tick, proxqp can stop after one iteration with tiny
+            # residuals but a wrong active bound (seen: 2e-5 rad off, 0.1 % of the cost);
+            # the duality gap catches it, for two more iterations.
+            qp.settings.check_duality_gap = True
+            qp.settings.eps_duality_gap_abs = self._eps
+            qp.settings.eps_duality_gap_rel = 0.0
             qp.settings.verbose = False
             entry = self._solvers[key] = [qp, False]
         qp, ready = entry
