@@ -193,12 +193,13 @@ class CollisionScene:
         self._cache_key = key
         return self.last
 
-    def pair_distances(self, conf: Configuration, pairs) -> Distances:
-        """Distances and rows of the given pairs (indices into ``pairs``) at conf (updated),
-        whatever their distance; no broad phase, no cache."""
-        pin.updateGeometryPlacements(self.model, conf.data, self.geometry, self.geometry_data)
+    def pair_distances(self, conf: Configuration, pairs) -> np.ndarray:
+        """The signed distances of the given pairs (indices into ``pairs``) at conf
+        (updated), whatever they are; no broad phase, no rows, no cache."""
+        geometry, gdata, distance = self.geometry, self.geometry_data, pin.computeDistance
+        pin.updateGeometryPlacements(self.model, conf.data, geometry, gdata)
         self._cache_key = None  # the placements no longer match the cached configuration
-        return self._narrow(conf, [int(k) for k in pairs], np.inf)
+        return np.array([distance(geometry, gdata, int(k)).min_distance for k in pairs])
 
     def _narrow(self, conf, candidates, below) -> Distances:
         """Coal's distance for each candidate pair (placements up to date); those below
@@ -220,11 +221,16 @@ class CollisionScene:
                              np.zeros((0, nv)), np.zeros(0))
         pair = np.fromiter((f[0] for f in found), dtype=int, count=K)
         d = np.fromiter((f[1] for f in found), dtype=float, count=K)
-        pa, pb, n = (np.array([f[i] for f in found]) for i in (2, 3, 4))
-        # n . v(p) = n . v_origin + (p x n) . omega, from the world-frame joint Jacobians
-        J = data.J
-        rows = (np.hstack([n, _cross(pb, n)]) @ J) * self._support[self._joint_b[pair]] \
-            - (np.hstack([n, _cross(pa, n)]) @ J) * self._support[self._joint_a[pair]]
+        # p_a, p_b, n as K x 3 arrays, from one concatenation (unpacking costs 5x more)
+        pa, pb, n = np.concatenate([f[i] for i in (2, 3, 4) for f in found]).reshape(3, K, 3)
+        # n . v(p) = n . v_origin + (p x n) . omega, from the world-frame joint Jacobians:
+        # one product for both sides, [n, p_b x n; n, p_a x n] @ J
+        both = np.empty((2 * K, 6))
+        both[:K, :3] = both[K:, :3] = n
+        both[:, 3:] = _cross(np.vstack([pb, pa]), np.vstack([n, n]))
+        M = both @ data.J
+        rows = M[:K] * self._support[self._joint_b[pair]] \
+            - M[K:] * self._support[self._joint_a[pair]]
         approach = np.zeros(K)
         for i, k in enumerate(pair) if self._obstacle_of else ():
             obstacle = self._obstacle_of.get(self.pairs[k][1])

@@ -105,14 +105,14 @@ class CollisionAvoidance:
         if not len(near):
             return 1.0
         pairs, start = D.pair[near], D.d[near]
-        end = self._at_end(conf, dq, pairs).d
+        end = self._at_end(conf, dq, pairs)
         if np.all(end >= floor):
             return 1.0
         falling = end < floor
         fraction = 0.9 * float(np.min((start[falling] - floor[falling]) /
                                       (start[falling] - end[falling])))
         if fraction > 0:
-            margin = np.min(self._at_end(conf, dq, pairs, fraction).d - floor)
+            margin = np.min(self._at_end(conf, dq, pairs, fraction) - floor)
             if margin >= 0:
                 return fraction
         return 0.0
