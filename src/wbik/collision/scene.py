@@ -17,7 +17,6 @@ The robot geometry is always a; an obstacle is always b.
 
 from __future__ import annotations
 
-import fnmatch
 from dataclasses import dataclass
 
 import numpy as np
@@ -101,7 +100,7 @@ class CollisionScene:
         names = [o.name for o in self.obstacles]
         if len(set(names)) != len(names):
             raise WbikError(f"obstacle names must be unique, got {names}")
-        self._moving = []  # (obstacle, geometry index)
+        self._slots = []  # per obstacle: (obstacle, geometry index, parent, version placed)
         for obstacle in self.obstacles:
             if obstacle.frame is None:
                 joint, frame = 0, 0
@@ -116,7 +115,7 @@ class CollisionScene:
             for i in range(self.robot_geometries):
                 if geometry.geometryObjects[i].parentJoint != joint:
                     pairs.append((i, index))
-            self._moving.append((obstacle, index, parent, obstacle.version))
+            self._slots.append((obstacle, index, parent, obstacle.version))
         if not pairs:
             raise WbikError("no collision pair to watch: the robot has no enabled "
                             "self-collision pair and there is no obstacle")
@@ -132,7 +131,7 @@ class CollisionScene:
             self.model, geometry, self.geometry_data)
         self._joint_a = np.array([geometry.geometryObjects[a].parentJoint for a, _ in pairs])
         self._joint_b = np.array([geometry.geometryObjects[b].parentJoint for _, b in pairs])
-        self._obstacle_of = {index: obstacle for obstacle, index, _, _ in self._moving}
+        self._obstacle_of = {index: obstacle for obstacle, index, _, _ in self._slots}
         # support[j, k] = 1 when velocity k moves joint j (k on the path from the root to j)
         support = np.zeros((self.model.njoints, self.model.nv))
         for j in range(1, self.model.njoints):
@@ -161,18 +160,15 @@ class CollisionScene:
     def obstacle_geometries(self) -> list[tuple[Obstacle, int]]:
         """(obstacle, its geometry index) for every obstacle; after ``distances(conf)``,
         ``geometry_data.oMg[index]`` is its world placement."""
-        return [(obstacle, index) for obstacle, index, _, _ in self._moving]
-
-    def matching_pairs(self, pattern: str) -> list[int]:
-        return [k for k, n in enumerate(self.pair_names) if fnmatch.fnmatch(n, pattern)]
+        return [(obstacle, index) for obstacle, index, _, _ in self._slots]
 
     # ---- per configuration ---------------------------------------------------------------
     def _place_obstacles(self) -> bool:
         moved = False
-        for k, (obstacle, index, parent, version) in enumerate(self._moving):
+        for k, (obstacle, index, parent, version) in enumerate(self._slots):
             if obstacle.version != version:
                 self.geometry.geometryObjects[index].placement = parent * obstacle.target
-                self._moving[k] = (obstacle, index, parent, obstacle.version)
+                self._slots[k] = (obstacle, index, parent, obstacle.version)
                 moved = True
         return moved
 

@@ -55,13 +55,20 @@ class CollisionAvoidance:
         self._lower = np.zeros(0)
         self._trial = None  # a scratch Configuration for limit_step
 
+    @property
+    def aim(self) -> float:
+        """The distance the rows aim at: ROW_MARGIN outside d_s (less if d_i is that near)."""
+        ds, di = self.scene.safety_distance, self.scene.influence_distance
+        return ds + min(ROW_MARGIN, 0.25 * (di - ds))
+
     def _check(self, dt: float) -> None:
-        span = self.scene.influence_distance - self.scene.safety_distance
+        span = self.scene.influence_distance - self.aim
         if self.gain * dt > span:
             raise WbikError(
                 f"collision gain {self.gain} m/s x dt {dt} s = {self.gain * dt:.4g} m exceeds "
-                f"influence_distance - safety_distance = {span:.4g} m: a pair could cross the "
-                "safety distance within one tick; lower the gain or widen the distances")
+                f"the {span:.4g} m between the influence distance and the rows' aim (the safety "
+                "distance + 2 mm): a pair could cross the safety distance within one tick; "
+                "lower the gain or widen the distances")
         self._checked_dt = dt
 
     def rows(self, conf: Configuration, dt: float):
@@ -70,8 +77,7 @@ class CollisionAvoidance:
             self._check(dt)
         scene = self.scene
         D = scene.distances(conf)
-        ds, di = scene.safety_distance, scene.influence_distance
-        aim = ds + ROW_MARGIN
+        ds, di, aim = scene.safety_distance, scene.influence_distance, self.aim
         # Closing is allowed down to the aim. Between the aim and d_s less the step check's
         # tolerance a pair may not close (the step check lets it end that far inside d_s);
         # deeper inside it must open (a pair there at the start, or after a relaxed tick).
