@@ -17,7 +17,7 @@ import pytest
 
 import wbik
 from wbik.config.build import build_setup
-from wbik.config.schema import CollisionTaskSpec
+from wbik.config.schema import CollisionTaskSpec, RobotSpec
 from wbik.config.load import read_config
 from wbik.loop import run_setup
 from wbik.output import coordinate_names, write_trajectory
@@ -459,3 +459,26 @@ def test_out_and_plot_carry_the_distances(tmp_path):
     assert len(d) == 101 and all(np.isnan(v) or v >= 0.009 for v in d)
     assert any(not np.isnan(v) for v in d)
     assert png.stat().st_size > 10_000
+
+
+def test_a_run_with_a_generated_srdf_has_no_self_collision(tmp_path):
+    """wbik srdf's file in place of the shipped one: the TALOS run keeps every pair it
+    enables at the safety distance (checked independently), and its twin without avoidance
+    does collide on those pairs."""
+    srdf = tmp_path / "talos.srdf"
+    wbik.collision.generate_srdf("talos", 300, out=srdf, seed=2, jobs=1)
+
+    def generated(cfg):
+        cfg.robot = RobotSpec(name="talos", srdf=str(srdf))
+        cfg.duration = 2.0
+    setup, _, _, qs = run_config("talos_self_collision.yaml", tmp_path, generated)
+    assert setup.robot.srdf == str(srdf)
+    scene = setup.scene
+    d = self_distances(setup.robot, qs, scene.pair_names)
+    assert d.min() >= scene.safety_distance - TOLERANCE, scene.pair_names[d.min(0).argmin()]
+
+    def without(cfg):
+        generated(cfg)
+        cfg.collisions = None
+    _, _, _, free = run_config("talos_self_collision.yaml", tmp_path, without)
+    assert self_distances(setup.robot, free[::10], scene.pair_names).min() < 0
