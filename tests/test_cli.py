@@ -35,6 +35,7 @@ def test_every_example_config_runs_and_reaches(tmp_path, config):
     collision = s["collision"]
     if collision is not None:  # never closer than the safety distance (tolerance 1 mm)
         assert collision["min_distance"] >= collision["safety_distance"] - 1e-3
+        assert f"collisions: {collision['pairs']} pairs" in res.stdout
     blocked = collision is not None and collision["ticks_active"] > 0.5 * s["ticks"]
     for name, task in s["tasks"].items():
         if "final_position_error" in task and task["max_error"] > 0.05 and not blocked:

@@ -177,6 +177,15 @@ def format_summary(s: dict) -> str:
     if "retimed" in s:
         lines.append(f"retimed: {s['retimed']['duration']:.3f} s under the velocity limits and "
                      f"{s['retimed']['acceleration_limit']:g} rad/s^2")
+    c = s.get("collision")
+    if c is not None:
+        closest = ("no pair came within the influence distance" if c["min_distance"] is None
+                   else f"min distance {c['min_distance'] * 1e3:.2f} mm ({c['min_pair']}, "
+                        f"t = {c['min_time']:.3f} s)")
+        lines.append(f"collisions: {c['pairs']} pairs, safety distance "
+                     f"{c['safety_distance'] * 1e3:g} mm; {closest}; rows active in "
+                     f"{c['ticks_active']} ticks, relaxed in {c['ticks_relaxed']}, step "
+                     f"shortened in {c['ticks_shortened']}")
     t = s["solve_time_us"]
     lines.append(f"solve time: median {t['median']:.1f} us, p99 {t['p99']:.1f} us; "
                  f"max limit violation {s['limits']['max_violation']:.3g}; "
