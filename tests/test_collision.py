@@ -269,23 +269,26 @@ BAD = {
 
 
 @pytest.mark.parametrize("case", sorted(BAD))
+def wbik_check(tmp_path, text: str):
+    """`wbik check` on a task-stack file with this text."""
+    path = tmp_path / "stack.yaml"
+    path.write_text(text)
+    return subprocess.run([sys.executable, "-m", "wbik", "check", str(path)],
+                          capture_output=True, text=True, timeout=120)
+
+
 def test_bad_collision_input_exits_2_before_the_run(tmp_path, case):
     block, where, message = BAD[case]
-    path = tmp_path / "bad.yaml"
-    path.write_text(f"robot: panda\ntasks: [{{type: posture}}]\ncollisions:\n  {block}\n")
-    res = subprocess.run([sys.executable, "-m", "wbik", "check", str(path)],
-                         capture_output=True, text=True, timeout=120)
+    res = wbik_check(tmp_path, f"robot: panda\ntasks: [{{type: posture}}]\ncollisions:\n"
+                               f"  {block}\n")
     assert res.returncode == 2, res.stderr
     assert where in res.stderr and message in res.stderr, res.stderr
     assert "Traceback" not in res.stderr
 
 
 def test_classical_solver_refuses_collision_rows(tmp_path):
-    path = tmp_path / "classical.yaml"
-    path.write_text("robot: panda\ntasks: [{type: posture}]\nsolver: {type: classical}\n"
-                    "collisions: {self: true}\n")
-    res = subprocess.run([sys.executable, "-m", "wbik", "check", str(path)],
-                         capture_output=True, text=True, timeout=120)
+    res = wbik_check(tmp_path, "robot: panda\ntasks: [{type: posture}]\n"
+                               "solver: {type: classical}\ncollisions: {self: true}\n")
     assert res.returncode == 2 and "classical solver cannot hold" in res.stderr, res.stderr
 
 
@@ -369,13 +372,10 @@ def test_carried_obstacle_moves_with_its_frame(robots):
 
 
 def test_gain_that_could_jump_the_safety_distance_in_one_tick_is_refused(tmp_path):
-    """The damper's allowed closing per tick, gain * dt, must stay below d_i - d_s (a peer
-    that divides by dt lets a pair close many times its margin in one tick)."""
-    path = tmp_path / "fast.yaml"
-    path.write_text("robot: panda\ndt: 0.1\ntasks: [{type: posture}]\n"
-                    "collisions: {gain: 1.0, safety_distance: 0.01, influence_distance: 0.05}\n")
-    res = subprocess.run([sys.executable, "-m", "wbik", "check", str(path)],
-                         capture_output=True, text=True, timeout=120)
+    """The damper's allowed closing per tick, gain * dt, must stay within the span the rows
+    have (a peer that divides by dt lets a pair close many times its margin in one tick)."""
+    res = wbik_check(tmp_path, "robot: panda\ndt: 0.1\ntasks: [{type: posture}]\ncollisions: "
+                               "{gain: 1.0, safety_distance: 0.01, influence_distance: 0.05}\n")
     assert res.returncode == 2 and "could cross the safety distance" in res.stderr, res.stderr
 
 
