@@ -120,6 +120,35 @@ def test_distance_rows_match_finite_differences_also_when_penetrating(robots, na
     assert checked > 20 and penetrating > 3  # the sign is checked where shapes overlap
 
 
+@pytest.mark.parametrize("name", ["panda", "talos"])
+def test_broad_phase_and_collision_filter_miss_no_pair_in_range(robots, name):
+    """distances() (AABB tree, then Coal's collision test with the margin d_i) returns
+    exactly the pairs that every pair's plain distance puts within d_i."""
+    robot = robots(name)
+    obstacles = [] if name == "talos" else [
+        wbik.Obstacle("box", "box", pin.SE3(np.eye(3), np.array([0.4, 0, 0.5])),
+                      size=[0.2, 0.3, 0.2]),
+        wbik.Obstacle("floor", "plane", pin.SE3(np.eye(3), np.array([0, 0, 0.2]))),
+        wbik.Obstacle("post", "capsule", pin.SE3(np.eye(3), np.array([0.3, 0.3, 0.5])),
+                      radius=0.05, length=0.3),
+        wbik.Obstacle("ball", "sphere", pin.SE3(np.eye(3), np.array([-0.3, 0.2, 0.6])),
+                      radius=0.1),
+        wbik.Obstacle("pipe", "cylinder", pin.SE3(pin.exp3(np.array([1.2, 0, 0])),
+                                                  np.array([0.0, -0.4, 0.5])),
+                      radius=0.04, length=0.8)]
+    scene = wbik.CollisionScene(robot, obstacles)
+    rng = np.random.default_rng(4)
+    conf, found = wbik.Configuration(robot), 0
+    for _ in range(25):
+        conf.update(robot.random_configuration(rng))
+        D = scene.distances(conf)
+        every = scene.all_distances(conf)
+        assert set(D.pair.tolist()) == set(np.flatnonzero(every < scene.influence_distance))
+        assert np.allclose(D.d, every[D.pair], atol=1e-5)  # (GJK's tolerance: 1e-6)
+        found += len(D)
+    assert found > 100
+
+
 # ---- panda and a wall --------------------------------------------------------------------
 WALL = (coal.Box(0.04, 0.6, 0.6), pin.SE3(np.eye(3), np.array([0.52, 0.0, 0.55])))
 
@@ -268,7 +297,6 @@ BAD = {
 }
 
 
-@pytest.mark.parametrize("case", sorted(BAD))
 def wbik_check(tmp_path, text: str):
     """`wbik check` on a task-stack file with this text."""
     path = tmp_path / "stack.yaml"
@@ -277,6 +305,7 @@ def wbik_check(tmp_path, text: str):
                           capture_output=True, text=True, timeout=120)
 
 
+@pytest.mark.parametrize("case", sorted(BAD))
 def test_bad_collision_input_exits_2_before_the_run(tmp_path, case):
     block, where, message = BAD[case]
     res = wbik_check(tmp_path, f"robot: panda\ntasks: [{{type: posture}}]\ncollisions:\n"

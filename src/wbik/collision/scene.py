@@ -6,8 +6,9 @@ Geometry: Coal shapes in a Pinocchio GeometryModel of our own; the robot's meshe
 convex hulls by default (Coal builds them: distances several hundred times cheaper than on
 the meshes, and conservative, since a hull contains its mesh), exact meshes on request.
 Per configuration: the geometry placements (one C++ call), a broad phase (Pinocchio's
-dynamic AABB tree with every pair's security margin set to the influence distance), and
-Coal's distance only for the candidate pairs it returns: far-apart pairs cost nearly nothing.
+dynamic AABB tree with every pair's security margin set to the influence distance), Coal's
+collision test with that margin on the candidates it returns, and Coal's distance only for
+the pairs within the influence distance: far-apart pairs cost nearly nothing.
 
 Signs: for a pair (a, b), ``d`` is the signed distance (negative when they overlap), ``n``
 the unit normal from a to b (world axes) for both separated and overlapping shapes, so
@@ -132,6 +133,10 @@ class CollisionScene:
         self._joint_a = np.array([geometry.geometryObjects[a].parentJoint for a, _ in pairs])
         self._joint_b = np.array([geometry.geometryObjects[b].parentJoint for _, b in pairs])
         self._obstacle_of = {index: obstacle for obstacle, index, _, _ in self._slots}
+        # The AABB tree misses pairs with a half-space (its box is unbounded; seen: links
+        # 3-5 cm above a floor left out): those pairs skip the broad phase.
+        planes = {index for obstacle, index, _, _ in self._slots if obstacle.shape == "plane"}
+        self._unbounded = [k for k, (_, b) in enumerate(pairs) if b in planes]
         # support[j, k] = 1 when velocity k moves joint j (k on the path from the root to j)
         support = np.zeros((self.model.njoints, self.model.nv))
         for j in range(1, self.model.njoints):
@@ -184,8 +189,12 @@ class CollisionScene:
         self._broad.update(False)
         callback = pin.CollisionCallBackCollect(geometry, gdata, False)
         self._broad.collide(callback)
-        candidates = list(callback.pair_indexes)
-        self.last = self._narrow(conf, candidates, self.influence_distance)
+        # Coal's collision test with the security margin d_i says exactly which candidates
+        # are within d_i (tested), at about a third of a distance's cost for the far ones
+        collide = pin.computeCollision
+        near = [k for k in (*callback.pair_indexes, *self._unbounded)
+                if collide(geometry, gdata, k)]
+        self.last = self._narrow(conf, near, self.influence_distance)
         self._cache_key = key
         return self.last
 
