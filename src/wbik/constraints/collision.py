@@ -97,7 +97,7 @@ class CollisionAvoidance:
 
     def _at_end(self, conf, dq, pairs, fraction=1.0):
         if self._trial is None:
-            self._trial = Configuration(self.scene.robot)
+            self._trial = Configuration(self.scene.robot, frames=[])  # joints suffice
         self._trial.update(pin.integrate(self.scene.model, conf.q, fraction * dq))
         return self.scene.pair_distances(self._trial, pairs)
 
