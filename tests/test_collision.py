@@ -294,6 +294,12 @@ BAD = {
     "influence_inside_safety": ("safety_distance: 0.05\n  influence_distance: 0.02",
                                 "collisions", "must be greater than safety_distance"),
     "unknown_link": ("include: [[panda_link3, panda_lnk5]]", "collisions", "panda_link5"),
+    "unreadable_mesh": ("obstacles: [{name: m, type: mesh, file: stack.yaml}]",
+                        "collisions.obstacles[0].file", "cannot read mesh"),
+    "nan_position": ("obstacles: [{name: a, type: sphere, radius: 0.1, position: [1, 0, .nan]}]",
+                     "collisions.obstacles[0].position[2]", "finite"),
+    "duplicate_obstacles": ("obstacles: [{name: a, type: sphere, radius: 0.1}, "
+                            "{name: a, type: sphere, radius: 0.2}]", "collisions", "unique"),
 }
 
 

@@ -291,7 +291,9 @@ def _print_collision_pairs(r, safety_distance: float) -> None:
               help="The SRDF file to write.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the samples.")
 @click.option("--jobs", type=int, default=None,
-              help="Worker processes [default: every core]; 1: no process pool.")
+              help="Processes that sample, this one included; 1: no process pool "
+                   "[default: every core, unless the first samples show that starting "
+                   "workers would cost more than they save].")
 @click.option("--exact-meshes", is_flag=True,
               help="Check collisions on the meshes themselves, not on their convex hulls.")
 @_user_errors

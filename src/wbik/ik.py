@@ -215,7 +215,8 @@ class IKSolver:
                           and np.array_equal(qi, np.arange(nv)) and np.array_equal(vi, qi))
 
     def _step(self, q, current, mu):
-        """The damped Gauss-Newton step (J^T W J + mu I) dq = -J^T W e inside the box.
+        """The damped Gauss-Newton step (J^T W J + mu I) dq = -J^T W e inside the box (and,
+        with a collision scene, under the rows of the pairs in range).
 
         Without bounded joints: a Cholesky solve (LAPACK's dposv). With them, a box-constrained
         QP (daqp) every time: on arms with tight limits most steps meet a bound (57 % on the
@@ -227,10 +228,9 @@ class IKSolver:
         np.dot(A.T, A, out=self._H)  # np.dot: half the call cost of np.matmul here
         self._H_diagonal += mu
         np.dot(A.T, current.b, out=self._g)
-        rows = current.distances
-        if rows is not None and len(rows):
-            return self._step_with_rows(q, rows)
-        if not self._has_box:
+        D = current.distances  # the collision pairs in range, with a scene
+        with_rows = D is not None and len(D) > 0
+        if not self._has_box and not with_rows:
             _, x, info = self._dposv(self._H, self._g)  # H and g are copied, not overwritten
             return np.negative(x, out=x) if info == 0 else None
         if self._full_box:  # every coordinate bounded, q and v aligned: no indexing
@@ -240,20 +240,16 @@ class IKSolver:
             qv = q[self._q_of_v]
             np.subtract(self._lower_v, qv, out=self._lo)
             np.subtract(self._upper_v, qv, out=self._hi)
-        x, _, exitflag, _ = self._daqp(self._H, self._g, self._no_rows, self._hi, self._lo,
-                                       self._inequalities, primal_tol=1e-10)
-        return x if exitflag > 0 else None
-
-    def _step_with_rows(self, q, D):
-        """The step under the box and rows @ dq >= -fraction (d - d_s) for the pairs in range
-        (H and g as built by ``_step``)."""
-        qv = q[self._q_of_v]
-        nv = len(qv)
-        lower = np.concatenate([self._lower_v - qv,
-                                -COLLISION_STEP_FRACTION * (D.d - self.scene.safety_distance)])
-        upper = np.concatenate([self._upper_v - qv, np.full(len(D), INF)])
+        if not with_rows:
+            x, _, exitflag, _ = self._daqp(self._H, self._g, self._no_rows, self._hi, self._lo,
+                                           self._inequalities, primal_tol=1e-10)
+            return x if exitflag > 0 else None
+        # rows @ dq >= -fraction (d - d_s): no pair closes more than that share of its gap
+        lower = np.concatenate([self._lo, -COLLISION_STEP_FRACTION *
+                                (D.d - self.scene.safety_distance)])
+        upper = np.concatenate([self._hi, np.full(len(D), INF)])
         x, _, exitflag, _ = self._daqp(self._H, self._g, D.rows, upper, lower,
-                                       np.zeros(nv + len(D), dtype=np.intc), primal_tol=1e-10)
+                                       np.zeros(len(lower), dtype=np.intc), primal_tol=1e-10)
         return x if exitflag > 0 else None
 
     def _clear(self, q) -> tuple[bool, float | None]:

@@ -14,7 +14,7 @@ class ConstraintRows:
     """The general constraint rows of one tick: ``l <= C dq <= u`` and ``E dq = f``.
 
     Row counts may change from tick to tick (a collision pair comes within range). Rows whose
-    ``relax`` flag is set may be relaxed by a heavily penalised slack when they cannot all hold
+    ``relax_*`` flag is set may be relaxed by a heavily penalised slack when they cannot all hold
     (see ``solvers.elastic``); ``labels`` name each row (``constraint/what``) for reports.
     """
 
@@ -28,14 +28,6 @@ class ConstraintRows:
     labels_inequality: list[str] = field(default_factory=list)
     labels_equality: list[str] = field(default_factory=list)
 
-    @classmethod
-    def empty(cls, nv: int) -> ConstraintRows:
-        none = np.zeros((0, nv))
-        return cls(none, np.zeros(0), np.zeros(0), none, np.zeros(0),
-                   np.zeros(0, dtype=bool), np.zeros(0, dtype=bool))
-
-    def __len__(self) -> int:
-        return len(self.C) + len(self.E)
 
 
 @dataclass

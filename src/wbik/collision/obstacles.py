@@ -68,6 +68,12 @@ class Obstacle:
             self.file = str(file)
             self.scale = np.array([_positive(s, f"obstacle {name!r} scale")
                                    for s in np.broadcast_to(scale, 3)])
+            try:  # read now: a bad file fails before anything runs
+                self._mesh = coal.MeshLoader().load(self.file, self.scale)
+            except Exception as exc:  # noqa: BLE001 (Coal raises plain exceptions for bad meshes)
+                reason = str(exc).rsplit("message:", 1)[-1].strip()
+                raise WbikError(f"obstacle {name!r}: cannot read mesh {file}: {reason}") \
+                    from None
         self.target = pin.SE3.Identity() if pose is None else pose.copy()
         self.feedforward: np.ndarray | None = None  # twist (linear, angular), world axes
         self.version = 0  # bumped by each set_target: a scene re-reads the pose
@@ -92,15 +98,10 @@ class Obstacle:
             return coal.Capsule(self.radius, self.length)
         if self.shape == "plane":  # n . x <= 0 in the obstacle's axes; n rotated by the pose
             return coal.Halfspace(self.target.rotation.T @ self.normal, 0.0)
-        try:
-            mesh = coal.MeshLoader().load(self.file, self.scale)
-        except Exception as exc:  # noqa: BLE001 (Coal raises plain exceptions for bad meshes)
-            raise WbikError(f"obstacle {self.name!r}: cannot read mesh {self.file}: {exc}") \
-                from None
         if exact_mesh:
-            return mesh
-        mesh.buildConvexHull(True, "Qt")
-        return mesh.convex
+            return self._mesh
+        self._mesh.buildConvexHull(True, "Qt")
+        return self._mesh.convex
 
     def view_shape(self) -> dict:
         """The shape as the viewer's ``show_obstacle`` takes it (a plane as a thin slab)."""

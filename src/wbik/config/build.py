@@ -88,16 +88,7 @@ def build_setup(cfg: StackConfig, src: Source) -> Setup:
     tasks = []
     for i, t in enumerate(cfg.tasks):
         path = ("tasks", i)
-        if t.type == "collision":
-            if scene is None:
-                raise src.error(path, "a collision task needs a `collisions` block (the pairs "
-                                      "and obstacles it watches)")
-            common = {"name": t.name} if t.name else {}
-            task = at(path, CollisionTask, scene, t.margin, t.weight, t.gain, t.priority,
-                      **common)
-            tasks.append(task)
-            continue
-        task = at(path, _make_task, robot, t)
+        task = at(path, _make_task, robot, t, scene)
         at(path + ("target",), _set_target, robot, conf, task, getattr(t, "target", None))
         tasks.append(task)
         if t.motion is not None:
@@ -128,7 +119,7 @@ def build_setup(cfg: StackConfig, src: Source) -> Setup:
     if scene is not None and cfg.collisions.hard:
         constraints.append(at(("collisions", "gain"), CollisionAvoidance, scene,
                               cfg.collisions.gain))
-        at(("collisions", "gain"), constraints[-1]._check, cfg.dt)  # before the run starts
+        at(("collisions", "gain"), constraints[-1].check_dt, cfg.dt)  # before the run starts
     stack = at(("tasks",), Stack, robot.nv, tasks, constraints, cfg.solver.regularization)
     sv = cfg.solver
     if sv.type == "classical":
@@ -181,8 +172,9 @@ def _make_scene(cfg: StackConfig, src: Source, robot: Robot, conf: Configuration
     return scene, motions
 
 
-def _make_task(robot: Robot, t) -> Task:
-    """The task a spec describes; the spec's fields map one to one onto the constructor."""
+def _make_task(robot: Robot, t, scene: CollisionScene | None = None) -> Task:
+    """The task a spec describes; the spec's fields map one to one onto the constructor
+    (a collision task watches the pairs of ``scene``, the ``collisions`` block's)."""
     common = {"gain": t.gain, "priority": t.priority}
     if t.name:
         common["name"] = t.name
@@ -223,6 +215,11 @@ def _make_task(robot: Robot, t) -> Task:
         return task
     if kind == "look_at":
         return LookAtTask(robot, t.frame, t.axis, t.offset, t.weight, **common)
+    if kind == "collision":
+        if scene is None:
+            raise WbikError("a collision task needs a `collisions` block (the pairs and "
+                            "obstacles it watches)")
+        return CollisionTask(scene, t.margin, t.weight, **common)
     common.pop("gain")
     return DampingTask(robot, t.weight, **common)
 

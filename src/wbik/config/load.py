@@ -66,7 +66,8 @@ def _clean_loc(loc: tuple) -> tuple:
     out = []
     for i, key in enumerate(loc):
         if isinstance(key, str) and (
-            (i and isinstance(loc[i - 1], int) and key in TASK_TYPES)
+            (i >= 2 and loc[i - 2] == "tasks" and isinstance(loc[i - 1], int)
+             and key in TASK_TYPES)
             or (i and loc[i - 1] == "motion" and key in MOTION_TYPES)
             or key in ("str", "RobotSpec", "float", "list[float]", "list[constrained-float]",
                        "constrained-float")

@@ -61,7 +61,8 @@ class CollisionAvoidance:
         ds, di = self.scene.safety_distance, self.scene.influence_distance
         return ds + min(ROW_MARGIN, 0.25 * (di - ds))
 
-    def _check(self, dt: float) -> None:
+    def check_dt(self, dt: float) -> None:
+        """A clear error if gain * dt would let a pair close past the rows' span in a tick."""
         span = self.scene.influence_distance - self.aim
         if self.gain * dt > span:
             raise WbikError(
@@ -74,7 +75,7 @@ class CollisionAvoidance:
     def rows(self, conf: Configuration, dt: float):
         """(C, l, u) for this tick: one row per pair within the influence distance."""
         if dt != self._checked_dt:
-            self._check(dt)
+            self.check_dt(dt)
         scene = self.scene
         D = scene.distances(conf)
         ds, di, aim = scene.safety_distance, scene.influence_distance, self.aim

@@ -21,7 +21,8 @@ RELAXATION_WEIGHT = 1e6
 RELAXED_TOLERANCE = 1e-9  # a row violated by more than this (its units per tick) is reported
 
 
-def _finite(x) -> bool:
+def finite(x) -> bool:
+    """A solution that is there and holds no NaN or infinity."""
     return x is not None and math.isfinite(x.sum())
 
 
@@ -30,7 +31,7 @@ def _call(solve, *args):
         x = solve(*args)
     except (ValueError, RuntimeError, ArithmeticError):
         return None
-    return x if _finite(x) else None
+    return x if finite(x) else None
 
 
 def solve_constrained(backend, H, g, lb, ub, rows: ConstraintRows | None = None,

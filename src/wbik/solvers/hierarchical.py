@@ -24,9 +24,9 @@ import scipy.linalg
 from ..configuration import Configuration
 from ..stack import Stack
 from .backends import make_backend
-from .elastic import relax_to, solve_constrained
+from .elastic import finite, relax_to, solve_constrained
 from .report import LevelReport, StepReport, active_bounds
-from .weighted import DEFAULT_BACKEND, check_dt, finite
+from .weighted import DEFAULT_BACKEND, check_dt
 
 # Below the top level the level's own Hessian is nearly singular on the directions that the
 # levels above fix (only lambda acts there), which makes the QP slow and fragile. Adding

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
@@ -11,7 +10,7 @@ from ..configuration import Configuration
 from ..errors import WbikError
 from ..stack import Stack
 from .backends import make_backend
-from .elastic import solve_constrained
+from .elastic import finite, solve_constrained
 from .report import LevelReport, StepReport, active_bounds
 
 DEFAULT_BACKEND = "daqp"
@@ -20,10 +19,6 @@ DEFAULT_BACKEND = "daqp"
 def check_dt(dt: float) -> None:
     if not dt > 0:
         raise WbikError(f"dt must be > 0, got {dt}")
-
-
-def finite(x) -> bool:
-    return x is not None and math.isfinite(x.sum())
 
 
 class WeightedSolver:
