@@ -22,3 +22,8 @@ postures:
     left_elbow_joint: 0.6
     right_elbow_joint: 0.6
 default_posture: stand
+# each foot touches the ground with four spheres (radius 5 mm) of its collision model: their
+# lowest points, in the ankle roll link's axes, span its support polygon
+contact_points:
+  left_foot: [[-0.05, 0.025, -0.035], [-0.05, -0.025, -0.035], [0.12, 0.03, -0.035], [0.12, -0.03, -0.035]]
+  right_foot: [[-0.05, 0.025, -0.035], [-0.05, -0.025, -0.035], [0.12, 0.03, -0.035], [0.12, -0.03, -0.035]]

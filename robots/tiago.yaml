@@ -1,4 +1,4 @@
-description: PAL TIAGo mobile manipulator (fixed base here), torso lift and 7-DoF arm; the hand's finger joints are locked.
+description: PAL TIAGo mobile manipulator (fixed base here; mobile_base puts it on a planar base), torso lift and 7-DoF arm; the hand's finger joints are locked.
 source:
   example_robot_data: tiago
 locked_joints: ["hand_*", "wheel_*"]

@@ -2,7 +2,8 @@
 
 from .configuration import Configuration
 from .collision import CollisionScene, Obstacle
-from .constraints import CollisionAvoidance, ConfigurationLimit, VelocityLimit
+from .constraints import (CollisionAvoidance, ConfigurationLimit, Contact, Phase, SupportPolygon,
+                          VelocityLimit)
 from .errors import ConfigError, UnknownNameError, WbikError
 from .ik import IKResult, IKSolver, solve_ik
 from .robot import Robot, load_robot
@@ -25,5 +26,6 @@ __all__ = [
     "RelativeAlignmentTask", "ComTask", "PostureTask", "DampingTask", "JointLimitTask",
     "JointCouplingTask", "DistanceTask", "LookAtTask", "CollisionTask",
     "ConfigurationLimit", "VelocityLimit", "CollisionAvoidance", "CollisionScene", "Obstacle",
+    "Contact", "Phase", "SupportPolygon",
     "WbikError", "UnknownNameError", "ConfigError",
 ]

@@ -186,6 +186,21 @@ def format_summary(s: dict) -> str:
                      f"{c['safety_distance'] * 1e3:g} mm; {closest}; rows active in "
                      f"{c['ticks_active']} ticks, relaxed in {c['ticks_relaxed']}, step "
                      f"shortened in {c['ticks_shortened']}")
+    for name, c in (s.get("contacts") or {}).items():
+        held = ("never held" if c["max_position_error"] is None else
+                f"max error {c['max_position_error']:.2e} m"
+                + (f", {c['max_orientation_error']:.2e} rad" if c["type"] == "surface" else ""))
+        lines.append(f"contact {name} ({c['type']}): held {c['ticks_holding']} ticks, {held}")
+    p = s.get("support_polygon")
+    if p is not None:
+        inside = ("no contact held" if p["min_distance_to_edges"] is None else
+                  f"CoM at least {p['min_distance_to_edges'] * 1e3:.2f} mm inside "
+                  f"(t = {p['min_time']:.3f} s)")
+        lines.append(f"support polygon: margin {p['margin'] * 1e3:g} mm; {inside}; rows "
+                     f"active in {p['ticks_active']} ticks")
+    if s.get("ticks_relaxed"):
+        lines.append(f"relaxed: constraint rows could not all hold in {s['ticks_relaxed']} "
+                     "ticks (see the summary's `relaxed`)")
     t = s["solve_time_us"]
     lines.append(f"solve time: median {t['median']:.1f} us, p99 {t['p99']:.1f} us; "
                  f"max limit violation {s['limits']['max_violation']:.3g}; "
@@ -229,26 +244,31 @@ def robots():
 @click.option("--safety-distance", type=click.FloatRange(min=0), default=None,
               help="With --collisions: pairs closer than this (m) at the default posture are "
                    "disabled as 'default' [default: 0].")
+@click.option("--mobile-base", is_flag=True,
+              help="Put the robot on a planar mobile base (the root joint mobile_base: x, y, "
+                   "yaw) with its default velocity limits.")
 @_user_errors
-def frames(robot, collisions, safety_distance):
+def frames(robot, collisions, safety_distance, mobile_base):
     """List ROBOT's frames, joints with their limits, and postures."""
     from .robot import load_robot
 
     if safety_distance is not None and not collisions:
         raise WbikError("--safety-distance applies to --collisions: give --collisions too")
-    r = load_robot(robot)
+    r = load_robot(robot, mobile_base=mobile_base or None)
     m = r.model
     if collisions:
         _print_collision_pairs(r, safety_distance or 0.0)
         return
-    click.echo(f"{r.name}: nq {r.nq}, nv {r.nv}, floating base: {r.floating_base}")
+    click.echo(f"{r.name}: nq {r.nq}, nv {r.nv}, floating base: {r.floating_base}"
+               + (", mobile base: True" if r.mobile_base else ""))
     click.echo("joints (lower, upper, velocity limit):")
     limited = dict(zip(r.limited_q.tolist(), zip(r.lower, r.upper)))
     for j in range(1, m.njoints):
         lo_hi = limited.get(m.idx_qs[j])
         rng = f"[{lo_hi[0]:+.4f}, {lo_hi[1]:+.4f}]" if lo_hi else "unlimited"
-        vel = r.velocity_limit[m.idx_vs[j]]
-        click.echo(f"  {m.names[j]:<32} {m.joints[j].shortname():<22} {rng:<20} {vel:g}")
+        vel = r.velocity_limit[m.idx_vs[j]:m.idx_vs[j] + m.nvs[j]]
+        vel = " ".join(f"{v:g}" for v in vel) if len(set(vel)) > 1 else f"{vel[0]:g}"
+        click.echo(f"  {m.names[j]:<32} {m.joints[j].shortname():<22} {rng:<20} {vel}")
     click.echo("frames:" + "".join(f"\n  {f}" for f in r.frame_names))
     if r.frames:
         click.echo("roles: " + ", ".join(f"{k} = {v}" for k, v in r.frames.items()))

@@ -6,7 +6,10 @@ to the residual), each step a small QP so the joint limits hold exactly.
 Random restarts inside the limits, within a time budget, escape local minima and limits.
 With a collision scene, each step also keeps every pair within the influence distance from
 closing more than a fraction of its gap to the safety distance (linearised rows of the same
-QP), and a solution closer than the safety distance is not converged.
+QP), and a solution closer than the safety distance is not converged. With contacts
+(``wbik.Contact``: a foot held where it stands at the start), each step meets their rows
+``J dq = -e`` as equalities, and a solution is converged only with every contact within the
+position and orientation tolerances of its pose.
 """
 
 from __future__ import annotations
@@ -94,10 +97,19 @@ def _tolerances(tasks, position_tolerance, orientation_tolerance, tolerance):
 
 class _Residual:
     """The stacked residual of the targets, weighted, and its Jacobian at one q (a buffer);
-    with a collision scene, also the distances of the pairs in range there."""
+    with a collision scene, also the distances of the pairs in range there; with contacts,
+    their residuals and Jacobians (counted in the cost with weight 1: the steps' equality
+    rows keep them near zero)."""
 
-    def __init__(self, tasks, nv, sqrt_w, scene=None):
+    def __init__(self, tasks, nv, sqrt_w, scene=None, contacts=()):
         self.scene, self.distances = scene, None
+        mc = sum(c.dim for c in contacts)
+        self.ce, self.CE = np.zeros(mc), np.zeros((mc, nv))
+        self.contact_views, start = [], 0
+        for c in contacts:
+            self.contact_views.append((c, self.ce[start:start + c.dim],
+                                       self.CE[start:start + c.dim]))
+            start += c.dim
         m = sum(t.dim for t in tasks)
         self.e, self.J, self.b = np.zeros(m), np.zeros((m, nv)), np.zeros(m)
         self.views, start = [], 0
@@ -122,6 +134,11 @@ class _Residual:
             self.squared = self.e.dot(self.e)
         else:  # (ndarray.dot: a third of the call cost of @ on small vectors)
             self.cost = self.squared = self.e.dot(self.e)
+        if self.contact_views:
+            for contact, e, J in self.contact_views:
+                e[:] = contact.residual(conf, J)
+            held = self.ce.dot(self.ce)
+            self.cost, self.squared = self.cost + held, self.squared + held
         return self
 
 
@@ -162,7 +179,7 @@ class IKSolver:
     def __init__(self, robot: Robot, tasks: list[Task], *, position_tolerance: float = 1e-6,
                  orientation_tolerance: float = 1e-5, tolerance: float = 1e-6,
                  time_budget: float = 0.005, max_restarts: int | None = None, seed: int = 0,
-                 limits: bool = True, collisions=None):
+                 limits: bool = True, collisions=None, contacts=()):
         check_unique_names(tasks)
         for t in tasks:
             if t.selection is not None:
@@ -174,15 +191,22 @@ class IKSolver:
         self.robot, self.tasks = robot, list(tasks)
         self.time_budget, self.max_restarts = time_budget, max_restarts
         self.rng = np.random.default_rng(seed)
-        self.conf = Configuration(robot, frames=[f for t in tasks for f in t.frame_ids])
+        self.contacts = list(contacts)
+        self.conf = Configuration(robot, frames=[f for t in tasks for f in t.frame_ids]
+                                  + [c.frame_id for c in self.contacts])
         nv = robot.nv
         self.sqrt_w = np.concatenate([np.sqrt(t.weight) for t in tasks])
         self._sqrt_w_col = self.sqrt_w[:, None]
         self.scene = collisions
-        self._buffers = (_Residual(tasks, nv, self.sqrt_w, collisions),
-                         _Residual(tasks, nv, self.sqrt_w, collisions))
+        self._buffers = (_Residual(tasks, nv, self.sqrt_w, collisions, self.contacts),
+                         _Residual(tasks, nv, self.sqrt_w, collisions, self.contacts))
         self._tolerances = _tolerances(tasks, position_tolerance, orientation_tolerance,
                                        tolerance)
+        for c in self.contacts:
+            self._tolerances.append((f"contact/{c.name}", "position_error", position_tolerance))
+            if c.type == "surface":
+                self._tolerances.append((f"contact/{c.name}", "orientation_error",
+                                         orientation_tolerance))
         # Below this squared residual the errors are worth checking: the sum of the squared
         # tolerances, doubled because log6 and the true pose errors differ slightly.
         self._cost_tol = 2 * sum(tol**2 for _, _, tol in self._tolerances)
@@ -229,7 +253,7 @@ class IKSolver:
         self._H_diagonal += mu
         np.dot(A.T, current.b, out=self._g)
         D = current.distances  # the collision pairs in range, with a scene
-        with_rows = D is not None and len(D) > 0
+        with_rows = (D is not None and len(D) > 0) or bool(self.contacts)
         if not self._has_box and not with_rows:
             _, x, info = self._dposv(self._H, self._g)  # H and g are copied, not overwritten
             return np.negative(x, out=x) if info == 0 else None
@@ -244,12 +268,22 @@ class IKSolver:
             x, _, exitflag, _ = self._daqp(self._H, self._g, self._no_rows, self._hi, self._lo,
                                            self._inequalities, primal_tol=1e-10)
             return x if exitflag > 0 else None
-        # rows @ dq >= -fraction (d - d_s): no pair closes more than that share of its gap
-        lower = np.concatenate([self._lo, -COLLISION_STEP_FRACTION *
-                                (D.d - self.scene.safety_distance)])
-        upper = np.concatenate([self._hi, np.full(len(D), INF)])
-        x, _, exitflag, _ = self._daqp(self._H, self._g, D.rows, upper, lower,
-                                       np.zeros(len(lower), dtype=np.intc), primal_tol=1e-10)
+        # rows @ dq >= -fraction (d - d_s): no pair closes more than that share of its gap;
+        # contacts: CE dq = -ce (daqp's sense 5: an equality)
+        rows, lower, upper = [self._no_rows], [self._lo], [self._hi]
+        if D is not None and len(D):
+            rows.append(D.rows)
+            lower.append(-COLLISION_STEP_FRACTION * (D.d - self.scene.safety_distance))
+            upper.append(np.full(len(D), INF))
+        if self.contacts:
+            rows.append(current.CE)
+            lower.append(-current.ce)
+            upper.append(-current.ce)
+        lower, upper = np.concatenate(lower), np.concatenate(upper)
+        sense = np.zeros(len(lower), dtype=np.intc)
+        sense[len(lower) - len(current.ce):] = 5
+        x, _, exitflag, _ = self._daqp(self._H, self._g, np.vstack(rows), upper, lower, sense,
+                                       primal_tol=1e-10)
         return x if exitflag > 0 else None
 
     def _clear(self, q) -> tuple[bool, float | None]:
@@ -288,7 +322,9 @@ class IKSolver:
         conf = self.conf
         conf.q = q  # (conf may hold the last, rejected, trial)
         conf.update_kinematics()
-        return q, {t.name: t.errors(conf) for t in self.tasks}
+        residuals = {t.name: t.errors(conf) for t in self.tasks}
+        residuals.update({f"contact/{c.name}": c.errors(conf) for c in self.contacts})
+        return q, residuals
 
     def solve(self, q_init: np.ndarray | None = None) -> IKResult:
         """From q_init (default: the robot's default posture), then random restarts."""
@@ -300,6 +336,13 @@ class IKSolver:
         t0 = clock()
         deadline = t0 + self.time_budget
         best_q, best_cost = q_start.copy(), np.inf
+        if self.contacts:  # each contact holds its pose at q_start (or its phase's pose)
+            conf.q = q_start
+            conf.update_kinematics()
+            for c in self.contacts:
+                c.release()
+                c.update(0.0)
+                c.sync(conf)
         near_goal = NEAR_GOAL * self._cost_tol
         iterations = restarts = 0
         q = q_start
@@ -365,7 +408,8 @@ def solve_ik(robot: Robot, targets, q_init: np.ndarray | None = None, **options)
     position_tolerance (m, 1e-6), orientation_tolerance (rad, 1e-5), tolerance (other tasks'
     units, 1e-6), time_budget (s, 0.005), max_restarts (None: until the budget), seed,
     limits (True), collisions (a CollisionScene: no pair may end closer than its safety
-    distance; default None). Never raises for an unreachable target: the result says "not converged"
-    and carries the best residual found.
+    distance; default None), contacts (a list of Contact: each held at its pose at q_init,
+    or its first phase's pose). Never raises for an unreachable target: the result says
+    "not converged" and carries the best residual found.
     """
     return IKSolver(robot, make_targets(robot, targets), **options).solve(q_init)

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .configuration import Configuration
+from .constraints import CollisionAvoidance, Contact, SupportPolygon
 from .tasks.base import Task
 
 SLACK_TOLERANCE = 1e-8  # a level that moved a higher level's rows by more than this
@@ -73,6 +74,76 @@ class CollisionLog:
 
 
 @dataclass
+class BalanceLog:
+    """Contacts and the support polygon over a run. Per recorded q (the start included):
+    the CoM, each contact's error to its held pose (NaN while it does not hold) and held
+    pose (4x4, None while off), the polygon's vertices (world x-y; empty when no contact
+    holds) and how far the CoM's projection is inside it (m, to the unshrunk polygon's
+    edges); per tick: the polygon rows the step held at their bound."""
+
+    contacts: dict[str, str]  # name -> type
+    margin: float | None  # the polygon's margin (None: no support polygon)
+    com: list[np.ndarray] = field(default_factory=list)
+    position_error: dict[str, list[float]] = field(default_factory=dict)
+    orientation_error: dict[str, list[float]] = field(default_factory=dict)
+    poses: dict[str, list[np.ndarray | None]] = field(default_factory=dict)
+    polygon: list[np.ndarray] = field(default_factory=list)
+    distance_inside: list[float] = field(default_factory=list)
+    active_rows: list[int] = field(default_factory=list)
+
+    def record(self, contacts, polygon, conf: Configuration) -> None:
+        self.com.append(conf.com().copy())
+        for c in contacts:
+            errors = c.errors(conf)
+            holding = c.active and c.pose is not None
+            self.position_error.setdefault(c.name, []).append(
+                errors["position_error"] if holding else float("nan"))
+            self.orientation_error.setdefault(c.name, []).append(
+                errors["orientation_error"] if holding else float("nan"))
+            self.poses.setdefault(c.name, []).append(c.pose.homogeneous.copy() if holding
+                                                     else None)
+        if polygon is not None:
+            self.polygon.append(polygon.polygon()[2].copy())
+            self.distance_inside.append(polygon.distance_inside(conf.com()[:2]))
+
+    def summary(self, dt: float) -> dict:
+        contacts = {}
+        for name, kind in self.contacts.items():
+            p, r = np.array(self.position_error[name]), np.array(self.orientation_error[name])
+            held = ~np.isnan(p)
+            contacts[name] = {
+                "type": kind, "ticks_holding": int(np.sum(held[1:])),
+                # over the q at which the contact held (m, rad)
+                "max_position_error": float(np.max(p[held])) if held.any() else None,
+                "max_orientation_error": float(np.max(r[held])) if held.any() else None}
+        out = {"contacts": contacts, "support_polygon": None}
+        if self.margin is not None:
+            d = np.array(self.distance_inside)
+            known = np.flatnonzero(~np.isnan(d))
+            at = int(known[np.argmin(d[known])]) if len(known) else None
+            active = [k + 1 for k, n in enumerate(self.active_rows) if n > 0]
+            out["support_polygon"] = {
+                "margin": self.margin,
+                # the smallest distance of the CoM's projection to the (unshrunk) polygon's
+                # edges over the run's q, the start included (>= margin while it holds)
+                "min_distance_to_edges": None if at is None else float(d[at]),
+                "min_tick": at, "min_time": None if at is None else at * dt,
+                "ticks_active": len(active), "active_ticks": _spans(active)}
+        return out
+
+
+def _spans(ticks: list[int]) -> list[list[int]]:
+    """Sorted tick numbers as [first, last] runs of consecutive ticks."""
+    spans = []
+    for k in ticks:
+        if spans and k == spans[-1][1] + 1:
+            spans[-1][1] = k
+        else:
+            spans.append([k, k])
+    return spans
+
+
+@dataclass
 class RunRecord:
     """What a run did: time, q per tick, each task's error norms, solve times, violations."""
 
@@ -94,6 +165,8 @@ class RunRecord:
     relaxed: list[dict[str, float]] = field(default_factory=list)  # per tick: row -> amount
     # collisions (None when no pair is watched): the scene's distances at each recorded q
     collision: CollisionLog | None = None
+    # contacts and the support polygon (None when the stack has no contact)
+    balance: BalanceLog | None = None
 
     @property
     def ticks(self) -> int:
@@ -147,6 +220,8 @@ class RunRecord:
                         for k, r in enumerate(self.relaxed) if r],
             "collision": None if self.collision is None else
             self.collision.summary(self.dt, self.relaxed),
+            **(self.balance.summary(self.dt) if self.balance is not None else
+               {"contacts": None, "support_polygon": None}),
         }
 
 
@@ -159,8 +234,10 @@ def run(solver, conf: Configuration, dt: float, duration: float,
     ``solver`` is any of wbik.solvers (weighted, hierarchical, classical). Recorded after each
     tick (what the tick achieved): every task's error (and each monitor's: tasks reported but
     not solved for), its Jacobian's conditioning, and the solver's per-level residuals and
-    slack, the constraint rows it had to relax, and (with a collision ``scene``, by default
-    the one of the stack's collision constraint) the smallest pair distance.
+    slack, the constraint rows it had to relax, (with a collision ``scene``, by default
+    the one of the stack's collision constraint) the smallest pair distance, and the stack's
+    contacts and support polygon. Constraints that follow a schedule (contacts' phases) are
+    set to each tick's time before its solve, like the targets.
     """
     robot = conf.robot
     ticks = max(1, int(round(duration / dt)))
@@ -172,7 +249,17 @@ def run(solver, conf: Configuration, dt: float, duration: float,
     dense = [t for t in tasks if t.selection is None]  # identity selections: all s = 1
     rec.singular = {t.name: [] for t in dense}
     rec.manipulability = {t.name: [] for t in dense}
-    avoidance = [c for c in solver.stack.constraints if hasattr(c, "active_rows")]
+    constraints = solver.stack.constraints
+    avoidance = [c for c in constraints if isinstance(c, CollisionAvoidance)]
+    scheduled = [c for c in constraints if hasattr(c, "update")]
+    contacts = [c for c in constraints if isinstance(c, Contact)]
+    polygon = next((c for c in constraints if isinstance(c, SupportPolygon)), None)
+    if contacts:
+        rec.balance = BalanceLog({c.name: c.type for c in contacts},
+                                 None if polygon is None else polygon.margin)
+        for c in contacts:
+            c.sync(conf)  # a contact that holds from the start holds the start's pose
+        rec.balance.record(contacts, polygon, conf)
     if scene is None and avoidance:
         scene = avoidance[0].scene
     if scene is not None:
@@ -183,12 +270,16 @@ def run(solver, conf: Configuration, dt: float, duration: float,
         t = k * dt
         if on_tick is not None:
             on_tick(t, conf)
+        for c in scheduled:
+            c.update(t)
         dq = solver.solve(conf, dt)
         rec.solve_times.append(solver.report.solve_time)
         rec.relaxed.append(dict(solver.report.relaxed))
         if rec.collision is not None:
             rec.collision.active_rows.append(sum(c.active_rows(dq) for c in avoidance))
             rec.collision.step_fractions.append(solver.report.step_fraction)
+        if polygon is not None:
+            rec.balance.active_rows.append(polygon.active_rows(dq))
         conf.integrate(dq)
         rec.times.append(t)
         rec.q.append(conf.q.copy())
@@ -202,6 +293,8 @@ def run(solver, conf: Configuration, dt: float, duration: float,
             rec.manipulability[task.name].append(manipulability)
         if rec.collision is not None:
             rec.collision.record(scene, conf)  # (cached: the next tick's rows reuse it)
+        if rec.balance is not None:
+            rec.balance.record(contacts, polygon, conf)
         rec.levels.append([{"priority": lv.priority, "residual": lv.residual, "slack": lv.slack,
                             "relaxed": lv.relaxed} for lv in solver.levels()])
         if progress is not None:

@@ -14,7 +14,8 @@ from .robot import Robot
 
 def coordinate_names(robot: Robot) -> list[str]:
     """One name per q coordinate: the joint name, with a suffix for multi-coordinate joints
-    (root_joint.x ... root_joint.qw for a free flyer, joint.cos / joint.sin if continuous)."""
+    (root_joint.x ... root_joint.qw for a free flyer, joint.cos / joint.sin if continuous,
+    mobile_base.x, .y, .cos, .sin for a planar base: cos and sin of its yaw)."""
     m, names = robot.model, []
     for j in range(1, m.njoints):
         n, name = m.nqs[j], m.names[j]
@@ -24,6 +25,8 @@ def coordinate_names(robot: Robot) -> list[str]:
             names += [f"{name}.cos", f"{name}.sin"]
         elif n == 7:
             names += [f"{name}.{c}" for c in ("x", "y", "z", "qx", "qy", "qz", "qw")]
+        elif n == 4 and m.joints[j].shortname() == "JointModelPlanar":
+            names += [f"{name}.{c}" for c in ("x", "y", "cos", "sin")]
         else:
             names += [f"{name}.{i}" for i in range(n)]
     return names
@@ -32,8 +35,10 @@ def coordinate_names(robot: Robot) -> list[str]:
 def write_trajectory(record: RunRecord, robot: Robot, path: str | Path,
                      times: np.ndarray | None = None, qs: np.ndarray | None = None) -> None:
     """Time, q by joint name, each task's error per tick and, when collisions are watched,
-    ``collision.min_distance`` (m; NaN when no pair is within the influence distance), to
-    .csv or .npz.
+    ``collision.min_distance`` (m; NaN when no pair is within the influence distance), with
+    contacts each one's ``contact.NAME.position_error`` and ``.orientation_error`` (m, rad;
+    NaN while it does not hold) and ``support_polygon.distance_inside`` (m, the CoM's
+    projection to the polygon's edges), to .csv or .npz.
 
     ``times``/``qs`` replace the run's own (a re-timed trajectory); task errors are then
     left out, since they belong to the run's ticks.
@@ -48,6 +53,13 @@ def write_trajectory(record: RunRecord, robot: Robot, path: str | Path,
                   for task, metrics in record.errors.items() for metric, values in metrics.items()}
         if record.collision is not None:
             errors["collision.min_distance"] = np.array(record.collision.min_distance)
+        if record.balance is not None:
+            b = record.balance
+            for name in b.contacts:
+                errors[f"contact.{name}.position_error"] = np.array(b.position_error[name])
+                errors[f"contact.{name}.orientation_error"] = np.array(b.orientation_error[name])
+            if b.margin is not None:
+                errors["support_polygon.distance_inside"] = np.array(b.distance_inside)
     else:
         errors = {}
     columns = {"time": np.asarray(times)}

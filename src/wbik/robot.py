@@ -2,7 +2,8 @@
 
 A robot comes from a registry entry (a YAML file in the top-level ``robots/`` folder), from any
 example-robot-data name, or from a URDF path (plus optional SRDF, package dirs, floating base).
-Joints can be locked at a posture (Pinocchio's reduced model) to work on a sub-chain.
+A fixed-base robot can be given a mobile base (a planar root joint: x, y, yaw). Joints can be
+locked at a posture (Pinocchio's reduced model) to work on a sub-chain.
 """
 
 from __future__ import annotations
@@ -21,6 +22,10 @@ from .resources import data_dir
 
 # Values at or beyond this are "no limit" (URDFs and example-robot-data use 1e308 or inf).
 _NO_LIMIT = 1e30
+# The planar root joint that ``mobile_base`` prepends, and its default velocity limits
+# (vx, vy in m/s, wz in rad/s; in the base's own axes).
+MOBILE_BASE = "mobile_base"
+MOBILE_BASE_MAX_VELOCITY = (0.5, 0.5, 1.0)
 
 
 def as_index(idx: np.ndarray):
@@ -36,8 +41,13 @@ class Robot:
     """A kinematic model with its limits, useful frames and named postures.
 
     Joint position limits are kept only for one-dof joints (revolute, prismatic) whose limits
-    are finite: a floating base, a continuous joint or a spherical joint has none (the
-    free-flyer "limits" that example-robot-data writes are not physical and are dropped).
+    are finite: a floating base, a mobile base, a continuous joint or a spherical joint has
+    none (the free-flyer "limits" that example-robot-data writes are not physical and are
+    dropped).
+
+    A mobile base (``mobile_base``) is the planar root joint named ``mobile_base`` (q: x, y,
+    cos yaw, sin yaw; v: vx, vy, wz in the base's own axes) with velocity limits; a floating
+    base is a free flyer without any. ``base_v`` is the base's velocity slice either way.
     """
 
     name: str
@@ -53,6 +63,9 @@ class Robot:
     # self-collision filters: (pattern_a, pattern_b) link-or-geometry names (fnmatch globs)
     collision_include: tuple = ()
     collision_exclude: tuple = ()
+    mobile_base: bool = False  # the root joint is the planar ``mobile_base``
+    # frame name -> support points (k x 3, in the frame's axes) of a contact there
+    contact_points: dict[str, np.ndarray] = field(default_factory=dict)
 
     def __post_init__(self):
         m = self.model
@@ -78,6 +91,9 @@ class Robot:
         object.__setattr__(self, "lower", np.array(m.lowerPositionLimit)[lim_q])
         object.__setattr__(self, "upper", np.array(m.upperPositionLimit)[lim_q])
         object.__setattr__(self, "velocity_limit", vel)
+        # the base's velocity coordinates: 6 of a free flyer, 3 of a mobile base, else none
+        nb = 6 if self.floating_base else 3 if self.mobile_base else 0
+        object.__setattr__(self, "base_v", slice(0, nb))
 
     # ---- sizes and names -------------------------------------------------------------------
     @property
@@ -121,6 +137,22 @@ class Robot:
                                    f" of robot {self.name!r}")
         return self.postures[name].copy()
 
+    def velocity_indices(self, joints: list[str] | tuple[str, ...] | str,
+                         what: str = "joints") -> np.ndarray:
+        """The velocity coordinates (sorted) of the joints named by ``joints`` (names or
+        globs such as ``"arm_*"``); every pattern must match a joint."""
+        if isinstance(joints, str):
+            joints = [joints]
+        m, names, idx = self.model, self.joint_names, set()
+        for pattern in joints:
+            matches = fnmatch.filter(names, pattern)
+            if not matches:
+                raise UnknownNameError("joint", pattern, names, f" of robot {self.name!r} ({what})")
+            for name in matches:
+                j = m.getJointId(name)
+                idx.update(range(m.idx_vs[j], m.idx_vs[j] + m.nvs[j]))
+        return np.array(sorted(idx), dtype=int)
+
     def set_joints(self, q: np.ndarray, values: dict[str, float]) -> np.ndarray:
         """A copy of q with the given one-dof joints set (radians or metres)."""
         return _set_by_name(self.model, q, values, self.name)
@@ -128,7 +160,8 @@ class Robot:
     def random_configuration(self, rng: np.random.Generator,
                              base: np.ndarray | None = None) -> np.ndarray:
         """Limited joints uniform inside their limits, continuous joints at a uniform angle;
-        every other coordinate (a floating base, say) taken from ``base`` (default q0)."""
+        every other coordinate (a floating or mobile base, say) taken from ``base`` (default
+        q0)."""
         q = self.q0 if base is None else np.array(base, dtype=float)
         # (lower + width * U[0, 1): the same law as rng.uniform(lower, upper), 6x cheaper)
         q[self.limited_q] = self.lower + (self.upper - self.lower) * rng.random(len(self.lower))
@@ -162,8 +195,16 @@ def load_robot(spec: str | dict | Path, **overrides: Any) -> Robot:
     ``spec`` is a registry name (``robots/<name>.yaml``), an example-robot-data name, a path to
     a ``.urdf`` file, or a dict ``{urdf, package_dirs, srdf, floating_base}`` or
     ``{name, locked_joints, ...}``. Keyword overrides (``locked_joints``, ``floating_base``,
-    ``package_dirs``, ``srdf``, ``collision_include``, ``collision_exclude``) are merged into
-    the spec; each replaces the registry entry's value.
+    ``mobile_base``, ``package_dirs``, ``srdf``, ``collision_include``,
+    ``collision_exclude``) are merged into the spec; each replaces the registry entry's value.
+
+    ``mobile_base``: ``True`` or ``{"max_velocity": [vx, vy, wz]}`` (m/s, m/s, rad/s, in the
+    base's own axes; one number for all three; default ``MOBILE_BASE_MAX_VELOCITY``) puts a
+    fixed-base robot on a planar base: a ``JointModelPlanar`` root joint named
+    ``mobile_base`` (nq 4: x, y, cos yaw, sin yaw; nv 3) carrying the whole robot, its visual
+    and collision geometry (collision pairs kept). Every posture gets the base at
+    x = y = yaw = 0. ``locked_joints`` may lock ``mobile_base`` itself (the robot is then
+    fixed again). A robot with a floating base cannot have one.
 
     ``srdf`` with an example-robot-data robot replaces that robot's SRDF for the collision
     pairs (a file written by ``wbik srdf``, say). ``collision_include`` /
@@ -188,6 +229,10 @@ def load_robot(spec: str | dict | Path, **overrides: Any) -> Robot:
             raise UnknownNameError("robot", name, [*registry_names(), *example_robot_data_names()])
     locked = spec.get("locked_joints", entry.get("locked_joints", [])) or []
     include, exclude = _collision_filters(entry, spec, name)
+    mobile = _mobile_base_velocity(spec.get("mobile_base"))
+    if mobile is not None and spec.get("floating_base"):
+        raise WbikError("floating_base and mobile_base exclude each other: a mobile base is a "
+                        "planar root joint for a fixed-base robot")
 
     if "example_robot_data" in spec:
         model, visual, collision, postures, floating, source, srdf = _from_example_robot_data(
@@ -198,6 +243,12 @@ def load_robot(spec: str | dict | Path, **overrides: Any) -> Robot:
         raise WbikError(f"robot spec {spec!r} names neither a registry entry, "
                         "an example-robot-data robot nor a URDF")
     name = name or Path(source).stem
+    if mobile is not None:
+        if floating:
+            raise WbikError(f"robot {name!r} has a floating base (a free-flyer root joint): "
+                            "mobile_base puts a fixed-base robot on a planar base")
+        model, visual, collision, postures = _add_mobile_base(model, visual, collision,
+                                                              postures, mobile, name)
 
     # Registry postures are joint overrides on the source's default posture.
     base = postures.get(entry.get("base_posture", ""), next(iter(postures.values())))
@@ -209,8 +260,9 @@ def load_robot(spec: str | dict | Path, **overrides: Any) -> Robot:
         model, visual, collision, postures = _lock_joints(
             model, visual, collision, postures, postures[default], locked, name)
     frames = dict(entry.get("frames") or {})
+    mobile = mobile is not None and model.existJointName(MOBILE_BASE)  # not locked
     robot = Robot(name, model, visual, collision, postures, default, frames, floating, source,
-                  srdf, include, exclude)
+                  srdf, include, exclude, mobile, _contact_points(entry, frames, model, name))
     for role in frames:
         robot.frame_id(role)  # a registry entry naming a missing frame is a bug: fail early
     if include or exclude:  # so are collision patterns naming no link and no geometry
@@ -218,6 +270,21 @@ def load_robot(spec: str | dict | Path, **overrides: Any) -> Robot:
 
         check_patterns(robot)
     return robot
+
+
+def _contact_points(entry: dict, frames: dict, model: pin.Model, robot: str) -> dict:
+    """The registry's ``contact_points``: frame or role -> [[x, y, z], ...] (m, the frame's
+    axes), keyed by frame name."""
+    out = {}
+    for key, points in (entry.get("contact_points") or {}).items():
+        frame = frames.get(key, key)
+        P = np.array(points, dtype=float)
+        if not model.existFrame(frame) or P.ndim != 2 or P.shape[1] != 3 or not len(P) \
+                or not np.all(np.isfinite(P)):
+            raise WbikError(f"robots/{robot}.yaml: contact_points.{key} must name a frame and "
+                            "give a list of [x, y, z] points (m, in its axes)")
+        out[frame] = P
+    return out
 
 
 def collision_patterns(value: Any, where: str) -> tuple[tuple[str, str], ...]:
@@ -235,6 +302,59 @@ def collision_patterns(value: Any, where: str) -> tuple[tuple[str, str], ...]:
                             f"got {item!r}")
         out.append((item[0], item[1]))
     return tuple(out)
+
+
+def _mobile_base_velocity(value: Any) -> np.ndarray | None:
+    """The mobile base's velocity limits (vx, vy, wz) a ``mobile_base`` value asks for, or
+    None without one (None or False)."""
+    if value is None or value is False:
+        return None
+    if value is True:
+        value = {}
+    if not isinstance(value, dict) or set(value) - {"max_velocity"}:
+        raise WbikError(f"mobile_base must be true, false or a mapping with the key "
+                        f"max_velocity, got {value!r}")
+    given = value.get("max_velocity", MOBILE_BASE_MAX_VELOCITY)
+    try:
+        v = np.array(given, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        v = np.zeros(0)
+    if v.size == 1:
+        v = np.full(3, v[0])
+    if (v.size != 3 or isinstance(given, (bool, str)) or not np.all(np.isfinite(v))
+            or np.any(v <= 0)):
+        raise WbikError("mobile_base.max_velocity must be one number or three [vx, vy, wz] "
+                        f"(m/s, m/s, rad/s), finite and > 0, got {given!r}")
+    return v
+
+
+def _add_mobile_base(model, visual, collision, postures, max_velocity, robot):
+    """The model, geometry and postures on a planar root joint ``mobile_base``."""
+    if model.existJointName(MOBILE_BASE) or model.existFrame(MOBILE_BASE):
+        raise WbikError(f"robot {robot!r} already has a joint or frame named {MOBILE_BASE!r}")
+    base = pin.Model()
+    base.name = model.name
+    joint = base.addJoint(0, pin.JointModelPlanar(), pin.SE3.Identity(), MOBILE_BASE)
+    frame = base.addJointFrame(joint)
+    out, geoms = None, []
+    for geom in (visual, collision):
+        if geom is None:
+            geoms.append(None)
+            continue
+        # appendModel keeps geomModelB's collision pairs (re-indexed)
+        out, appended = pin.appendModel(base, model, pin.GeometryModel(), geom, frame,
+                                        pin.SE3.Identity())
+        geoms.append(appended)
+    if out is None:
+        out = pin.appendModel(base, model, frame, pin.SE3.Identity())
+    for limit in ("velocityLimit", "lowerVelocityLimit"):  # Pinocchio: both magnitudes
+        if hasattr(out, limit):
+            v = np.array(getattr(out, limit), dtype=float)
+            v[:3] = max_velocity
+            setattr(out, limit, v)
+    at_origin = np.array([0.0, 0.0, 1.0, 0.0])  # x, y, cos yaw, sin yaw
+    postures = {k: np.concatenate([at_origin, q]) for k, q in postures.items()}
+    return out, geoms[0], geoms[1], postures
 
 
 def _collision_filters(entry: dict, spec: dict, name: str | None):

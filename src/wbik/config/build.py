@@ -11,12 +11,13 @@ import pinocchio as pin
 from ..collision.obstacles import Obstacle
 from ..collision.scene import CollisionScene
 from ..configuration import Configuration
-from ..constraints import CollisionAvoidance, ConfigurationLimit, VelocityLimit
-from ..errors import WbikError
+from ..constraints import (CollisionAvoidance, ConfigurationLimit, Contact, Phase,
+                           SupportPolygon, VelocityLimit)
+from ..errors import UnknownNameError, WbikError
 from ..motion import Curve, OnlineMotion, PoseSpace, Segment, TaskMotion, VectorSpace, Waypoints
 from ..motion.joint import plan_joint_motion
 from ..motion.spaces import JointSpace
-from ..robot import Robot, load_robot
+from ..robot import MOBILE_BASE, Robot, load_robot
 from ..solvers import ClassicalSolver, HierarchicalSolver, WeightedSolver
 from ..stack import Stack
 from ..tasks import (AlignmentTask, CollisionTask, ComTask, DampingTask, DistanceTask,
@@ -25,7 +26,7 @@ from ..tasks import (AlignmentTask, CollisionTask, ComTask, DampingTask, Distanc
                      RelativePositionTask, RelativeVectorTask, Task, VectorTask)
 from ..tasks.frame import as_rotation
 from .load import Source, read_config
-from .schema import StackConfig, Target
+from .schema import PhaseSpec, StackConfig, Target
 
 
 @dataclass
@@ -43,6 +44,8 @@ class Setup:
     monitors: list[Task] = field(default_factory=list)  # reported, not solved for
     notes: list[str] = field(default_factory=list)  # what a user should know about the run
     scene: CollisionScene | None = None  # the watched collision pairs, if any
+    contacts: list[Contact] = field(default_factory=list)
+    support_polygon: SupportPolygon | None = None
 
     @property
     def tasks(self) -> list[Task]:
@@ -76,6 +79,9 @@ def build_setup(cfg: StackConfig, src: Source) -> Setup:
     spec = cfg.robot if isinstance(cfg.robot, str) else cfg.robot.model_dump(exclude_none=True)
     if isinstance(spec, dict) and "urdf" in spec and not Path(spec["urdf"]).is_absolute():
         spec["urdf"] = str(Path(src.path).parent / spec["urdf"])  # relative to the YAML file
+    # the base's weight is a task (base_motion, below), not part of the robot
+    base_weight = spec["mobile_base"].pop("weight") if isinstance(spec, dict) and \
+        "mobile_base" in spec else None
     robot = at(("robot",), load_robot, spec)
 
     q = at(("initial", "posture"), robot.posture, cfg.initial.posture or robot.default_posture)
@@ -95,6 +101,13 @@ def build_setup(cfg: StackConfig, src: Source) -> Setup:
             motions.append(at(path + ("motion",), make_motion, robot, conf, task, t.motion,
                               cfg.dt))
     monitors, notes = [], []
+    if base_weight is not None and max(base_weight) > 0:
+        if robot.mobile_base:  # a regulariser: at the lowest level (the largest priority)
+            tasks.append(at(("robot", "mobile_base", "weight"), DampingTask, robot, base_weight,
+                            max(t.priority for t in tasks), "base_motion", [MOBILE_BASE]))
+        else:
+            notes.append("robot.mobile_base.weight: the base is locked (locked_joints): no "
+                         "base_motion task")
     if cfg.joint_interpolation is not None:
         # The seeds' joint-space interpolation: the tasks set q_T, a joint path gets there.
         ji = cfg.joint_interpolation
@@ -120,6 +133,24 @@ def build_setup(cfg: StackConfig, src: Source) -> Setup:
         constraints.append(at(("collisions", "gain"), CollisionAvoidance, scene,
                               cfg.collisions.gain))
         at(("collisions", "gain"), constraints[-1].check_dt, cfg.dt)  # before the run starts
+    contacts = [at(("contacts", i), _make_contact, robot, c) for i, c in enumerate(cfg.contacts)]
+    names = [c.name for c in contacts]
+    for i, name in enumerate(names):
+        if names.index(name) != i:
+            raise src.error(("contacts", i, "name"), f"two contacts are named {name!r}; give "
+                            "each its own name")
+    polygon = None
+    if cfg.support_polygon is not None:
+        sp = cfg.support_polygon
+        chosen = contacts
+        if sp.contacts is not None:
+            unknown = [n for n in sp.contacts if n not in names]
+            if unknown:
+                raise src.error(("support_polygon", "contacts"), str(UnknownNameError(
+                    "contact", unknown[0], names)))
+            chosen = [c for c in contacts if c.name in sp.contacts]
+        polygon = at(("support_polygon",), SupportPolygon, chosen, sp.margin, sp.gain)
+    constraints += contacts + ([polygon] if polygon is not None else [])
     stack = at(("tasks",), Stack, robot.nv, tasks, constraints, cfg.solver.regularization)
     sv = cfg.solver
     if sv.type == "classical":
@@ -130,7 +161,19 @@ def build_setup(cfg: StackConfig, src: Source) -> Setup:
     else:
         solver = at(("solver", "backend"), WeightedSolver, stack, sv.backend)
     return Setup(robot, conf, stack, solver, cfg.dt, cfg.duration, src.path, motions, monitors,
-                 notes, scene)
+                 notes, scene, contacts, polygon)
+
+
+def _make_contact(robot: Robot, spec) -> Contact:
+    """The contact a spec describes; each phase's position and rotation are in world axes."""
+    phases = []
+    for k, p in enumerate(spec.phases or [PhaseSpec()]):
+        rotation = target_rotation(p)
+        if spec.type == "point" and rotation is not None:
+            raise WbikError(f"phases[{k}]: a point contact holds a position, not a rotation")
+        phases.append(Phase(p.start, p.end, None if p.position is None else
+                            np.array(p.position), rotation))
+    return Contact(robot, spec.frame, spec.type, phases, spec.points, spec.name)
 
 
 def _make_scene(cfg: StackConfig, src: Source, robot: Robot, conf: Configuration, at):
@@ -221,7 +264,7 @@ def _make_task(robot: Robot, t, scene: CollisionScene | None = None) -> Task:
                             "obstacles it watches)")
         return CollisionTask(scene, t.margin, t.weight, **common)
     common.pop("gain")
-    return DampingTask(robot, t.weight, **common)
+    return DampingTask(robot, t.weight, joints=t.joints, **common)
 
 
 # What a target may state, per task class ("rotation" covers quat_wxyz / rotation_vector / rpy).

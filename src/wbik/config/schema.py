@@ -6,9 +6,11 @@ silently).
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, PositiveFloat
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, PositiveFloat
+from pydantic_core import PydanticCustomError
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 NonNegative = Annotated[float, Field(allow_inf_nan=False, ge=0.0)]
@@ -22,12 +24,43 @@ class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
+def _three(positive: bool):
+    """One number stands for all three (vx, vy, wz); a list is checked as it is."""
+    def broadcast(value):
+        if not isinstance(value, (int, float)) or isinstance(value, bool):
+            return value
+        if not math.isfinite(value) or value < 0 or (positive and value == 0):
+            raise PydanticCustomError("number_out_of_range", "expected one finite number "
+                                      f"{'>' if positive else '>='} 0 or three")
+        return [value] * 3
+    return BeforeValidator(broadcast)
+
+
+def _mobile_base(value):
+    """true: a mobile base with the defaults; false: none."""
+    return {} if value is True else None if value is False else value
+
+
+Speed = Annotated[float, Field(allow_inf_nan=False, gt=0.0)]
+PerBaseAxis = Field(min_length=3, max_length=3)
+
+
+class MobileBaseSpec(Strict):
+    """A planar base (x, y, yaw) under a fixed-base robot: the root joint ``mobile_base``."""
+
+    # m/s, m/s, rad/s in the base's own axes: 1 number for all three, or [vx, vy, wz]
+    max_velocity: Annotated[list[Speed], PerBaseAxis, _three(True)] | None = None  # [0.5, 0.5, 1]
+    # > 0: a damping task ``base_motion`` weighs the base's velocity (1 number or 3)
+    weight: Annotated[list[NonNegative], PerBaseAxis, _three(False)] = [0.0] * 3
+
+
 class RobotSpec(Strict):
     name: str | None = None
     urdf: str | None = None
     package_dirs: list[str] = []
     srdf: str | None = None
     floating_base: bool = False
+    mobile_base: Annotated[MobileBaseSpec | None, BeforeValidator(_mobile_base)] = None
     locked_joints: list[str] | None = None
 
 
@@ -250,6 +283,7 @@ class CollisionTaskSpec(TaskBase):
 class DampingTaskSpec(TaskBase):
     type: Literal["damping"]
     weight: Weight = 1e-6
+    joints: Annotated[list[str], Field(min_length=1)] | None = None  # names or globs; all
 
 
 TASK_SPECS = (FrameTaskSpec, PositionTaskSpec, OrientationTaskSpec, VectorTaskSpec,
@@ -335,6 +369,38 @@ class CollisionsSpec(Strict):
     obstacles: list[ObstacleSpec] = []
 
 
+class PhaseSpec(Strict):
+    """A time span during which a contact holds, and the pose it holds (default: where the
+    frame is when the phase starts)."""
+
+    start: NonNegative = 0.0  # s
+    end: PositiveFloat | None = None  # s; none: to the end of the run
+    position: Vector3 | None = None  # m, world
+    quat_wxyz: Quaternion | None = None  # surface contacts
+    rotation_vector: Vector3 | None = None
+    rpy: Vector3 | None = None
+
+
+class ContactSpec(Strict):
+    """A frame held where it touches the world: hard equality rows."""
+
+    name: str | None = None  # default: the frame's name
+    frame: str  # a frame name or a registry role (left_foot, ...)
+    type: Literal["surface", "point"] = "surface"  # 6 rows (pose) or 3 (position)
+    # support points in the frame's axes (m); default: the registry's, else a point
+    # contact's origin or a surface contact's collision-box footprint
+    points: Annotated[list[Vector3], Field(min_length=1)] | None = None
+    phases: Annotated[list[PhaseSpec], Field(min_length=1)] | None = None  # default: always
+
+
+class SupportPolygonSpec(Strict):
+    """The CoM's horizontal projection kept inside the active contacts' support polygon."""
+
+    margin: NonNegative = 0.01  # m the polygon is shrunk by
+    gain: Positive = 10.0  # 1/s: the CoM closes on an edge at most this times its gap
+    contacts: list[str] | None = None  # contact names; default: every contact
+
+
 class StackConfig(Strict):
     robot: Union[str, RobotSpec]
     initial: InitialSpec = InitialSpec()
@@ -343,5 +409,7 @@ class StackConfig(Strict):
     tasks: Annotated[list[TaskSpec], Field(min_length=1)]
     constraints: ConstraintsSpec = ConstraintsSpec()
     collisions: CollisionsSpec | None = None  # none: no collision avoidance
+    contacts: list[ContactSpec] = []
+    support_polygon: SupportPolygonSpec | None = None  # none: the CoM is not kept over it
     solver: SolverSpec = SolverSpec()
     joint_interpolation: JointInterpolationSpec | None = None

@@ -1,7 +1,10 @@
 """Hard limits on the step dq, shared by every priority level: boxes (joint positions and
-velocities) and rows (collision avoidance)."""
+velocities) and rows (collision avoidance, contacts, the support polygon)."""
 
 from .collision import CollisionAvoidance
+from .contact import Contact, Phase
 from .limits import ConfigurationLimit, VelocityLimit
+from .support import SupportPolygon
 
-__all__ = ["CollisionAvoidance", "ConfigurationLimit", "VelocityLimit"]
+__all__ = ["CollisionAvoidance", "ConfigurationLimit", "Contact", "Phase", "SupportPolygon",
+           "VelocityLimit"]

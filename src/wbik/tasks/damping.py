@@ -4,19 +4,33 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..robot import Robot
+from ..errors import WbikError
+from ..robot import Robot, as_index
 from .base import Task
 
 
 class DampingTask(Task):
-    """Residual e = 0 and J = I (nv): the cost is weight * ||dq||^2, whatever the gain."""
+    """Residual e = 0 and J = I (nv): the cost is weight * ||dq||^2, whatever the gain.
 
-    def __init__(self, robot: Robot, weight=1e-6, priority: int = 0, name: str = "damping"):
-        self.dim = robot.nv
-        self.selection = np.arange(robot.nv)
-        self.selection_index = slice(0, robot.nv)
+    ``joints`` (names or globs, e.g. ``["mobile_base"]`` or ``["arm_*"]``; default every
+    joint) restricts it to those joints' velocity coordinates, so it weighs their motion
+    only; ``weight`` is one number or one per selected coordinate (in joint order: a mobile
+    base's vx, vy, wz).
+    """
+
+    def __init__(self, robot: Robot, weight=1e-6, priority: int = 0, name: str = "damping",
+                 joints: list[str] | None = None):
+        if joints is None:
+            self.selection = np.arange(robot.nv)
+        elif isinstance(joints, str) or not joints:
+            raise WbikError(f"damping task {name!r} joints must be a list of joint names or "
+                            f"globs, got {joints!r}")
+        else:
+            self.selection = robot.velocity_indices(joints, f"damping task {name!r} joints")
+        self.selection_index = as_index(self.selection)
+        self.dim = len(self.selection)
         super().__init__(name, weight, 1.0, priority)
-        self._identity = np.eye(robot.nv)
+        self._identity = np.eye(robot.nv)[self.selection]
 
     def set_target(self, *_):
         raise TypeError("a damping task has no target")

@@ -14,15 +14,15 @@ class PostureTask(Task):
     """Drive the joints to a posture q*.
 
     Residual e = q (-) q* (pin.difference, so continuous joints wrap), restricted to the
-    joints that are not the floating base: a posture says nothing about where the robot
-    stands. Jacobian: the identity on those velocity coordinates (exact for one-dof and
-    continuous joints).
+    joints that are not the floating or mobile base (``robot.base_v``): a posture says
+    nothing about where the robot stands. Jacobian: the identity on those velocity
+    coordinates (exact for one-dof and continuous joints).
     """
 
     def __init__(self, robot: Robot, weight=1.0, gain: float = 1.0, priority: int = 0,
                  name: str = "posture"):
         self.model = robot.model
-        start = 6 if robot.floating_base else 0
+        start = robot.base_v.stop  # 6 (free flyer), 3 (mobile base) or 0
         self.selection = np.arange(start, robot.nv)
         self.selection_index = as_index(self.selection)
         self.dim = len(self.selection)
