@@ -123,10 +123,12 @@ def run(config, summary_path, duration, dt, out_path, retime, max_acceleration, 
         Path(summary_path).write_text(json.dumps(summary, indent=2) + "\n")
     if not quiet:
         click.echo(format_summary(summary))
-    if viz or record_path:  # obstacles drawn (moving, warning colour when near)
-        from .viz import collision_view
+    if viz or record_path:  # obstacles drawn (moving, warning colour when near), and the
+        # support polygon, CoM and contacts
+        from .viz import balance_view, collision_view
 
         scene_view = collision_view(setup.scene, record.collision)
+        scene_view["balance"] = balance_view(record.balance, setup.contacts)
     if record_path:
         from .viz import record_html
 

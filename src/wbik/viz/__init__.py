@@ -6,8 +6,11 @@
 - ``live(robot, qs, dt, targets)`` and ``targets_of(tasks)``: what ``wbik run --viz`` uses.
 - ``collision_view(scene, collision_log)``: a run's obstacles (shapes, poses, near flags) as
   ``record_html`` and ``live`` take them.
+- ``balance_view(balance_log, contacts)``: a run's support polygon, CoM and contacts per
+  recorded configuration, for ``record_html`` and ``live`` (``balance=``).
 """
 
+from .balance import BalanceView, balance_view
 from .live import TargetLog, live, targets_of
 from .obstacles import collision_view
 from .process import ViewerError
@@ -16,4 +19,4 @@ from .scene import Shape, as_shape
 from .viewer import Viewer
 
 __all__ = ["Viewer", "ViewerError", "Shape", "as_shape", "record_html", "sample", "live",
-           "targets_of", "TargetLog", "collision_view"]
+           "targets_of", "TargetLog", "collision_view", "balance_view", "BalanceView"]

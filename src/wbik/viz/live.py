@@ -52,7 +52,8 @@ def live(robot: Robot, qs: Sequence[np.ndarray], dt: float,
          show_collision: bool = False, fps: float = DEFAULT_FPS, wait: float | None = 30.0,
          settle: float = 1.5, open: bool = False, hold: bool = False,
          echo: Callable[[str], None] | None = None, obstacles: Mapping | None = None,
-         near: Mapping | None = None, near_geometries: Mapping | None = None) -> bool:
+         near: Mapping | None = None, near_geometries: Mapping | None = None,
+         balance=None) -> bool:
     """Show a run in a browser in real time, then close the server.
 
     Starts a viewer on 127.0.0.1, prints its URL through ``echo`` (default: stderr), draws
@@ -61,7 +62,8 @@ def live(robot: Robot, qs: Sequence[np.ndarray], dt: float,
     page to connect, lets it load the meshes for ``settle`` s, plays qs at ``speed`` times
     real time (at most ``fps`` displays per second) and returns. ``obstacles``, ``near`` and
     ``near_geometries`` are drawn, moved and coloured as ``record_html`` does (see
-    ``collision_view``). With ``hold`` it then loads
+    ``collision_view``); ``balance`` (from ``balance_view``) the support polygon, the CoM and
+    the contacts, as ``record_html`` does. With ``hold`` it then loads
     the run as a replay animation into the page (Open Controls > Animations) and keeps the
     server up until Ctrl-C. Ctrl-C stops early; the server is always stopped.
 
@@ -82,11 +84,16 @@ def live(robot: Robot, qs: Sequence[np.ndarray], dt: float,
             viewer.show_obstacle(name, shape, pose)
         near_geometries = {name: v for name, v in (near_geometries or {}).items() if any(v)}
         viewer.add_collision_warnings(near_geometries)
+        if balance is not None and balance.n != len(qs):
+            balance = None  # not this run's
+        viewer.show_balance(balance)
         viewer.display(qs[0])
+        from .balance import extent
         from .scene import as_matrix, first_target
 
         viewer.frame([qs[0], qs[-1]], extra_points=[
-            as_matrix(first_target(t))[:3, 3] for t in (targets or {}).values()])
+            as_matrix(first_target(t))[:3, 3] for t in (targets or {}).values()]
+            + (extent(balance) if balance is not None else []))
         say(f"wbik: viewer at {viewer.url}")
         if wait is None or wait > 0:
             say("wbik: waiting for a browser to open it"
@@ -96,14 +103,16 @@ def live(robot: Robot, qs: Sequence[np.ndarray], dt: float,
                 return False
             time.sleep(settle)
         shown = viewer.animate(qs, dt, speed=speed, fps=fps, targets=targets,
-                               obstacles=obstacles, near=near, near_geometries=near_geometries)
+                               obstacles=obstacles, near=near, near_geometries=near_geometries,
+                               balance=balance)
         played = True
         say(f"wbik: played {(len(qs) - 1) * dt:g} s of run in {shown} frames")
         if hold:
             from .record import build_animation
 
             viewer.vis.set_animation(build_animation(viewer, qs, dt, fps, targets, obstacles,
-                                                     near, near_geometries), play=False)
+                                                     near, near_geometries, balance),
+                                     play=False)
             say("wbik: replay it from the page (Open Controls > Animations); "
                 "Ctrl-C to close the viewer")
             while True:

@@ -10,6 +10,7 @@ import pinocchio as pin
 from meshcat.animation import Animation
 
 from ..robot import Robot
+from . import balance as _balance
 from . import scene
 from .viewer import DEFAULT_FPS, Viewer
 
@@ -38,13 +39,18 @@ def sample(n: int, dt: float, fps: float) -> tuple[np.ndarray, np.ndarray]:
 def build_animation(viewer: Viewer, qs: Sequence[np.ndarray], dt: float,
                     fps: float = DEFAULT_FPS, targets: Mapping | None = None,
                     obstacles: Mapping | None = None, near: Mapping | None = None,
-                    near_geometries: Mapping | None = None) -> Animation:
+                    near_geometries: Mapping | None = None,
+                    balance: _balance.BalanceView | None = None) -> Animation:
     """A Meshcat Animation moving every drawn geometry of ``viewer`` through qs, and the
     targets given as per-configuration series (moving targets) along; likewise obstacles
     (name -> (shape, pose series)). ``near`` (obstacle names) and ``near_geometries`` (robot
     collision geometries given a warning copy by ``Viewer.add_collision_warnings``) map to one
     bool per configuration: the warning copy is shown (scale 1, the normal copy scale 0) at
     those frames, switched within a hundredth of a frame so it does not fade in or out.
+    ``balance`` (a ``balance_view`` of the run, drawn with ``Viewer.show_balance``) moves the
+    CoM, its projection and the contacts' markers, and shows each support polygon, the
+    projection's warning colour and each contact's marker (scale 1, else 0) at the frames
+    where they apply, switched the same way.
 
     Each geometry gets position, quaternion and (for scaled or mirrored meshes) scale tracks,
     split as three.js splits a matrix (``scene.decompose``), so mirrored meshes stay right.
@@ -66,6 +72,10 @@ def build_animation(viewer: Viewer, qs: Sequence[np.ndarray], dt: float,
         series = scene.target_series(pose, len(qs))
         if series is not None:
             moving[f"{scene.OBSTACLES}/{scene.node_name(name)}"] = series
+    if balance is not None and balance.n == len(qs):
+        moving.update(_balance.animation_series(balance))
+    else:
+        balance = None
     previous: dict[str, np.ndarray] = {}
 
     def key(at, name, T):
@@ -104,6 +114,8 @@ def build_animation(viewer: Viewer, qs: Sequence[np.ndarray], dt: float,
             node = f"{viewer.collision_node(name)}/{scene.WARNING_CHILD}"
             _switch_keys(anim, viewer, frames, idx, values,
                          {node: (scene.HIDDEN, scene.SHOWN)})
+    for values, nodes in (_balance.animation_switches(balance) if balance is not None else []):
+        _switch_keys(anim, viewer, frames, idx, values, nodes)
     return anim
 
 
@@ -136,7 +148,8 @@ def record_html(robot: Robot, qs: Sequence[np.ndarray], dt: float, path: str | P
                 fps: float = DEFAULT_FPS, obstacles: Mapping[str, tuple] | None = None,
                 play: bool = True, camera: tuple | None = None,
                 near: Mapping[str, Sequence[bool]] | None = None,
-                near_geometries: Mapping[str, Sequence[bool]] | None = None) -> Path:
+                near_geometries: Mapping[str, Sequence[bool]] | None = None,
+                balance: _balance.BalanceView | None = None) -> Path:
     """Write one self-contained HTML file that replays qs (one per dt s) offline.
 
     The page has Meshcat's animation controls (Open Controls > Animations: play, pause,
@@ -148,7 +161,9 @@ def record_html(robot: Robot, qs: Sequence[np.ndarray], dt: float, path: str | P
     obstacle); ``near`` maps obstacle names, and ``near_geometries`` robot collision geometry
     names (drawn with ``show_collision``), to one bool per configuration: drawn in the
     warning colour where True (e.g. ``collision_view(setup.scene, record.collision)`` gives
-    all three); ``camera`` is (target, eye) in world
+    all three); ``balance`` (``balance_view(record.balance, setup.contacts)``) draws the
+    support polygon, the CoM and its projection, and the contacts that hold, at each frame as
+    the run had them; ``camera`` is (target, eye) in world
     coordinates, by default framing the robot over the run. Meshes, viewer script and all are
     inlined
     (several MB); the file opens from disk with no server and no network.
@@ -165,17 +180,23 @@ def record_html(robot: Robot, qs: Sequence[np.ndarray], dt: float, path: str | P
             viewer.show_obstacle(name, shape, pose)
         near_geometries = {name: v for name, v in (near_geometries or {}).items() if any(v)}
         viewer.add_collision_warnings(near_geometries)
+        if balance is not None and balance.n != len(qs):
+            balance = None  # not this run's
+        viewer.show_balance(balance)
         viewer.display(qs[0])
         if camera is None:
             points = [scene.as_matrix(scene.first_target(t))[:3, 3] for t in targets.values()]
             for _shape, pose in (obstacles or {}).values():
                 series = scene.target_series(pose, len(qs)) or [pose]
                 points += [scene.as_matrix(series[0])[:3, 3], scene.as_matrix(series[-1])[:3, 3]]
+            if balance is not None:
+                points += _balance.extent(balance)
             viewer.frame([qs[0], qs[len(qs) // 2], qs[-1]], extra_points=points)
         else:
             viewer.set_camera(*camera)
         viewer.vis.set_animation(build_animation(viewer, qs, dt, fps, targets, obstacles, near,
-                                                 near_geometries), play=play, repetitions=1)
+                                                 near_geometries, balance),
+                                 play=play, repetitions=1)
         html = viewer.static_html()
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(html, encoding="utf-8")

@@ -1,7 +1,8 @@
 """Scene pieces shared by the live viewer and the HTML recorder: poses, shapes, markers, camera.
 
 Meshcat paths used (under ``/meshcat``): ``pinocchio/visuals`` and ``pinocchio/collisions``
-(Pinocchio's MeshcatVisualizer), ``targets/<name>`` and ``obstacles/<name>`` (ours). An
+(Pinocchio's MeshcatVisualizer), ``targets/<name>``, ``obstacles/<name>`` and ``balance``
+(the support polygon, the CoM and the contacts: see ``wbik.viz.balance``) (ours). An
 obstacle node holds two copies of its shape, ``normal`` and ``warning`` (the warning colour);
 one of them is shown at a time, the other has scale 0 (``set_warning``). A robot collision
 geometry node may get a ``warning`` child the same way (``WARNING_CHILD``).
@@ -22,6 +23,7 @@ from ..errors import WbikError
 ROOT = "pinocchio"
 TARGETS = "targets"
 OBSTACLES = "obstacles"
+BALANCE = "balance"
 
 TARGET_COLOR = 0xFF8C00  # points: dark orange
 OBSTACLE_COLOR = 0xB0B0B0

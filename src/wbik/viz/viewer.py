@@ -20,6 +20,7 @@ with warnings.catch_warnings():  # meshcat's server module imports zmq.eventloop
 from pinocchio.visualize import MeshcatVisualizer
 
 from ..robot import Robot
+from . import balance as _balance
 from . import scene
 from .process import ServerProcess, ViewerError
 
@@ -45,6 +46,7 @@ class Viewer:
         self.show_collision = bool(show_collision and robot.collision_model is not None)
         self._closed = False
         self._collision_warnings: set[str] = set()
+        self._balance: _balance.BalanceState | None = None
         self._server = ServerProcess(host)
         try:
             with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL itself
@@ -222,6 +224,24 @@ class Viewer:
         node = self.vis[self.collision_node(geometry)][scene.WARNING_CHILD]
         self._request(node.set_property, "scale", scene.SHOWN if near else scene.HIDDEN)
 
+    def show_balance(self, view: _balance.BalanceView | None) -> None:
+        """Draw a run's support polygons, CoM (and its projection) and contacts, as at its
+        first configuration (``view`` from ``balance_view``; None: remove them)."""
+        node = self.vis[scene.BALANCE]
+        if view is None:
+            self._request(node.delete)
+            self._balance = None
+            return
+        self._request(_balance.draw_balance, node, view)
+        self._balance = _balance.BalanceState(view)
+
+    def balance_at(self, i: int) -> None:
+        """Show the balance drawn by ``show_balance`` as at configuration i: the CoM and its
+        projection move; the polygon shown, the projection's colour and the contacts'
+        markers are sent only when they change."""
+        if self._balance is not None:
+            self._request(self._balance.at, self.vis[scene.BALANCE], int(i))
+
     def remove(self, name: str) -> None:
         """Remove a target or obstacle drawn under ``name``."""
         node = scene.node_name(name)
@@ -264,7 +284,8 @@ class Viewer:
     def animate(self, qs: Sequence[np.ndarray], dt: float, speed: float = 1.0,
                 fps: float = DEFAULT_FPS, targets: dict | None = None,
                 obstacles: dict | None = None, near: dict | None = None,
-                near_geometries: dict | None = None) -> int:
+                near_geometries: dict | None = None,
+                balance: _balance.BalanceView | None = None) -> int:
         """Play the configurations qs (one per ``dt`` s) at ``speed`` times real time.
 
         At most ``fps`` displays per second: at each display the configuration due at that
@@ -274,7 +295,9 @@ class Viewer:
         targets), moved along; ``obstacles`` maps names of obstacles drawn with
         ``show_obstacle`` to (shape, pose series) (moving obstacles, moved along), ``near``
         obstacle names and ``near_geometries`` robot collision geometry names to one bool per
-        configuration: warning colour at those shown. Returns the number of displays.
+        configuration: warning colour at those shown. ``balance`` (from ``balance_view``,
+        one entry per configuration) is drawn with ``show_balance`` unless it already is, and
+        follows the replay. Returns the number of displays.
         """
         if not len(qs):
             return 0
@@ -294,6 +317,10 @@ class Viewer:
         flags = {name: list(v) for name, v in (near or {}).items() if len(v) == len(qs)}
         geometry_flags = {name: list(v) for name, v in (near_geometries or {}).items()
                           if len(v) == len(qs)}
+        if balance is not None and balance.n != len(qs):
+            balance = None  # not this run's
+        if balance is not None and (self._balance is None or self._balance.view is not balance):
+            self.show_balance(balance)
         shown_near: dict = {}
         period = 1.0 / fps
         start = time.perf_counter()
@@ -314,6 +341,8 @@ class Viewer:
                     if shown_near.get((kind, name)) != bool(values[i]):  # only on a change
                         setter(name, bool(values[i]))
                         shown_near[(kind, name)] = bool(values[i])
+            if balance is not None:
+                self.balance_at(i)
             shown += 1
             if i == last:
                 return shown
