@@ -203,6 +203,13 @@ def test_the_base_reaches_across_the_table_within_its_limits(tmp_path, tiago, pl
     excess = step - limits * dt  # the CSV's 9 digits: q within 5e-9, a step within 3e-8
     assert excess.max() <= 3e-8, excess.max(axis=0)
     assert (step / dt / limits)[:, :2].max() > 0.99  # the base drove at its limit
+    # every one-dof joint inside the URDF's position limits, by name
+    for j in tiago.joint_names[1:]:
+        k = tiago.model.idx_qs[tiago.model.getJointId(j)]
+        i = urdf.idx_qs[urdf.getJointId(j)]
+        if tiago.model.nqs[tiago.model.getJointId(j)] == 1:
+            assert urdf.lowerPositionLimit[i] - 1e-9 <= qs[:, k].min(), j
+            assert qs[:, k].max() <= urdf.upperPositionLimit[i] + 1e-9, j
     # the hand, recomputed from the final q, is on target; the base did the travelling
     assert np.linalg.norm(hand_position(plain_tiago, rows[-1]) - TARGET) < 1e-3
     assert 0.4 < rows[-1]["q.mobile_base.x"] < 0.8 - 0.25  # table edge less the base's half
