@@ -10,8 +10,18 @@ ratio wbik / peer of the medians (per round and pooled) is what to read on a noi
     .venv/bin/python scripts/bench_tick.py --no-placo            # when PlaCo's venv is absent
     .venv/bin/python scripts/bench_tick.py --collisions          # collision scenarios vs Pink
 
+    .venv/bin/python scripts/bench_tick.py talos talos_contacts  # hard contacts vs weighted feet
+
+A scenario with a ``baseline`` (talos_contacts: the soles as hard surface contacts plus the
+support polygon, against talos's weighted feet) runs interleaved with it when both are asked
+for, and its ratio to it is printed (wbik's and PlaCo's; Pink has no hard contacts and sits
+it out). Every scenario with fixed feet is checked after each tick, untimed, with plain
+Pinocchio on example-robot-data's model: the soles' drift from their start poses and the
+CoM's distance inside the polygon of their footprints.
+
 PlaCo needs pin 3.8, so its side runs in a second venv given by --placo-python (default
-../placo-venv/bin/python beside the checkout; see BENCHMARKS.md for how to make it).
+../placo-venv/bin/python beside the checkout, i.e. /work/placo-venv; see BENCHMARKS.md for
+how to make it).
 """
 
 from __future__ import annotations
@@ -46,24 +56,54 @@ class WbikTick:
         hand_level = 1 if sc.fixed else 0
         self.moving = [(wbik.FrameTask(robot, f, w(ts.HAND_COST), w(ts.HAND_COST),
                                        priority=hand_level), s) for f, s in sc.moving]
-        feet = [wbik.FrameTask(robot, f, w(ts.FOOT_COST), w(ts.FOOT_COST)) for f in sc.fixed]
+        # The feet: weighted frame tasks, or (sc.contacts) hard surface contacts.
+        feet = [] if sc.contacts else [wbik.FrameTask(robot, f, w(ts.FOOT_COST), w(ts.FOOT_COST))
+                                       for f in sc.fixed]
+        self.contacts = [wbik.Contact(robot, f, "surface") for f in sc.fixed] if sc.contacts \
+            else []
         com = [wbik.ComTask(robot, w(ts.COM_COST))] if sc.com else []
         tasks = [t for t, _ in self.moving] + feet + com + [
             wbik.PostureTask(robot, w(ts.POSTURE_COST), priority=hand_level + 1)]
-        limits = [wbik.ConfigurationLimit(robot)]
+        constraints = [wbik.ConfigurationLimit(robot)]
         if sc.velocity_limits:
-            limits.append(wbik.VelocityLimit(robot))
+            constraints.append(wbik.VelocityLimit(robot))
+        constraints += self.contacts
+        self.polygon = None
+        if sc.support_margin is not None:
+            self.polygon = wbik.SupportPolygon(self.contacts, margin=sc.support_margin)
+            constraints.append(self.polygon)
         self.tasks = tasks
         solver_class = {"weighted": wbik.WeightedSolver,
                         "hierarchical": wbik.HierarchicalSolver}[solver]
-        self.solver = solver_class(wbik.Stack(robot.nv, tasks, limits), backend)
+        self.solver = solver_class(wbik.Stack(robot.nv, tasks, constraints), backend)
+        self.check = self._feet_check(sc) if sc.fixed else None
+        self.relaxed_ticks = 0
         self.reset()
+
+    def _feet_check(self, sc) -> ts.FeetCheck | None:
+        """The feet and CoM checked on example-robot-data's model with plain Pinocchio."""
+        import example_robot_data
+
+        plain = example_robot_data.load(sc.robot)
+        if list(plain.model.names) != list(self.robot.model.names):
+            print(f"  ({sc.name}: no feet check, wbik's model differs from "
+                  "example-robot-data's)", file=sys.stderr)
+            return None
+        return ts.FeetCheck(plain.model, sc.fixed,
+                            [ts.footprint(plain.model, plain.collision_model, f)
+                             for f in sc.fixed])
 
     def reset(self) -> None:
         self.conf.update(self.q_start)
         for t in self.tasks:
             t.set_target_from_configuration(self.conf)
+        for c in self.contacts:  # held again where the start puts them (at the next rows)
+            c.update(0.0)
+            c.release()
         self.start_poses = [t.target.copy() for t, _ in self.moving]
+        self.relaxed_ticks = 0
+        if self.check is not None:
+            self.check.reset(self.q_start)
 
     def tick(self, k: int) -> float:
         """Run tick k; the mean position error (m) of the moving frames after it."""
@@ -71,25 +111,38 @@ class WbikTick:
         errors = 0.0
         for (task, sign), pose0 in zip(self.moving, self.start_poses):
             task.set_target(pin.SE3(pose0.rotation, ts.moving_target(pose0.translation, sign, t)))
+        for c in self.contacts:  # as the loop does: phases set to the tick's end time
+            c.update(t)
         conf = self.conf
         conf.integrate(self.solver.solve(conf, ts.DT))
+        self.relaxed_ticks += bool(self.solver.report.relaxed)
         for task, _ in self.moving:
             errors += np.linalg.norm(conf.frame_pose(task.frame_id).translation
                                      - task.target.translation)
         return errors / len(self.moving)
 
+    def after_tick(self) -> None:
+        """The untimed check after a tick (feet drift, CoM inside the support)."""
+        if self.check is not None:
+            self.check(self.conf.q)
+
 
 def time_ticks(bench, ticks: int, warmup: int) -> tuple[np.ndarray, np.ndarray]:
     """Per-tick seconds and tracking errors (m) of `ticks` ticks after `warmup` untimed ones."""
     bench.reset()
+    after = getattr(bench, "after_tick", None)  # an untimed check, if the bench has one
     for k in range(warmup):
         bench.tick(k)
+        if after is not None:
+            after()
     times, errors = np.empty(ticks), np.empty(ticks)
     clock = time.perf_counter
     for i in range(ticks):
         start = clock()
         errors[i] = bench.tick(warmup + i)
         times[i] = clock() - start
+        if after is not None:
+            after()
     if isinstance(bench, WbikTick) and bench.solver.failures:
         print(f"  warning: {bench.solver.failures} failed solves", file=sys.stderr)
     return times, errors
@@ -349,8 +402,119 @@ def run_collisions(args) -> None:
                 print(f"    {key:<40} {value:8.1f}")
 
 
+def scenario_groups(names: list[str]) -> list[list[str]]:
+    """The scenarios in groups run interleaved: one whose ``baseline`` is also asked for
+    joins its baseline's group (baseline first), to read its ratio to it round by round."""
+    groups: dict[str, list[str]] = {}
+    for name in names:
+        base = ts.SCENARIOS[name].baseline
+        groups.setdefault(base if base in names else name, []).append(name)
+    return [sorted(g, key=lambda n: n != root) for root, g in groups.items()]
+
+
+def run_group(group: list[str], args, placo_exe: str | None, pink_tick) -> None:
+    """The tick scenarios of a group, every side of each, interleaved round by round."""
+    use_placo = placo_exe is not None
+    main_key = f"wbik+{args.backend[0]}"
+    benches = {}
+    for name in group:
+        for b in args.backend:
+            benches[name, f"wbik+{b}"] = WbikTick(name, b)
+        if args.hierarchical:
+            benches[name, "wbik-hierarchical"] = WbikTick(name, args.backend[0], "hierarchical")
+        if pink_tick is not None:
+            if ts.SCENARIOS[name].contacts:  # Pink has no equality constraints
+                print(f"(Pink skipped on {name}: it has no hard contacts)")
+            else:
+                benches[name, f"pink+{args.pink_solver}"] = pink_tick(name, args.pink_solver)
+    pooled = {k: ([], []) for k in benches}
+    checks = {k: [] for k in benches}  # per round: the feet check's figures
+    relaxed = {k: 0 for k in benches}
+    placo = {name: [] for name in group}
+    ratios = {k: [] for k in benches if k[1] != main_key}  # main_key / other side, same scenario
+    if use_placo:
+        ratios.update({(name, "placo"): [] for name in group})
+    cross = {(name, side): [] for name in group[1:] for side in (main_key, "placo")}
+
+    def timed(key):
+        bench = benches[key]
+        times, errors = time_ticks(bench, args.ticks, args.warmup)
+        pooled[key][0].append(times)
+        pooled[key][1].append(errors)
+        if getattr(bench, "check", None) is not None:
+            checks[key].append(bench.check.figures())
+        relaxed[key] += getattr(bench, "relaxed_ticks", 0)
+        return np.median(times)
+
+    for r in range(args.rounds):
+        order = list(benches) if r % 2 == 0 else list(reversed(benches))
+        medians = {key: timed(key) for key in order}
+        placo_medians = {}
+        if use_placo:  # alternate with a fresh wbik round so both see the same machine
+            for name in group if r % 2 == 0 else reversed(group):
+                p = placo_round(placo_exe, name, args.ticks, args.warmup)
+                placo[name].append(p)
+                placo_medians[name] = p["median_us"]
+                ratios[name, "placo"].append(timed((name, main_key)) * 1e6 / p["median_us"])
+        for (name, side), values in ratios.items():
+            if side != "placo":
+                values.append(medians[name, main_key] / medians[name, side])
+        for name in group[1:]:
+            cross[name, main_key].append(medians[name, main_key] / medians[group[0], main_key])
+            if use_placo:
+                cross[name, "placo"].append(placo_medians[name] / placo_medians[group[0]])
+
+    for name in group:
+        robot = benches[name, main_key].robot
+        print(f"\n{name} (nv {robot.nv}), {args.rounds} rounds x {args.ticks} ticks")
+        for (n, key), (t, e) in pooled.items():
+            if n == name:
+                print(line(key, figures(np.concatenate(t), np.concatenate(e))))
+        if placo[name]:
+            p = placo[name]
+            print(line("placo", {"median_us": float(np.median([x["median_us"] for x in p])),
+                                 "p99_us": float(np.median([x["p99_us"] for x in p])),
+                                 "err_mean_mm": p[0]["err_mean_mm"],
+                                 "err_max_mm": p[0]["err_max_mm"]}))
+        for (n, key), values in ratios.items():
+            if n != name:
+                continue
+            if key == "wbik-hierarchical":  # the cost of strict priorities: hier / weighted
+                label, values = f"{key} / {main_key}", [1 / v for v in values]
+            else:
+                label = f"{main_key} / {key}"
+            print(f"  ratio {label:<36} {np.median(values):.3f} "
+                  f"(rounds: {', '.join(f'{v:.3f}' for v in values)})")
+        # The feet, checked with plain Pinocchio after every tick (warm-up and timed; the
+        # worst round): wbik's main_key side and PlaCo
+        for (n, key), rounds in checks.items():
+            if n == name and key == main_key and rounds:
+                print(f"  {key:<8} {ts.FeetCheck.line(_worst(rounds))}; relaxed ticks "
+                      f"{relaxed[n, key]}")
+        if placo[name] and "feet_drift_m" in placo[name][0]:
+            print(f"  {'placo':<8} {ts.FeetCheck.line(_worst(placo[name]))}")
+        for (n, side), values in cross.items():
+            if n == name and values:
+                label = f"{side} {name} / {group[0]}"
+                print(f"  ratio {label:<36} {np.median(values):.3f} "
+                      f"(rounds: {', '.join(f'{v:.3f}' for v in values)})")
+
+
+def _worst(rounds: list[dict]) -> dict:
+    """The feet check's figures, the worst over rounds."""
+    out = dict(rounds[0])
+    for f in rounds[1:]:
+        for k in ("feet_drift_m", "feet_drift_rad", "feet_drift_median_m", "feet_drift_p99_m",
+                  "ticks_over_limit"):
+            out[k] = max(out[k], f[k])
+        out["com_inside_m"] = min(out["com_inside_m"], f["com_inside_m"])
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("names", nargs="*", metavar="scenario",
+                        help="tick scenarios, as --scenarios (both may be given)")
     parser.add_argument("--scenarios", nargs="+", default=None,
                         help=f"tick scenarios: {', '.join(ts.SCENARIOS)} (default all); with "
                         "--collisions: talos_self, panda_obstacles")
@@ -377,68 +541,23 @@ def main() -> None:
     args = parser.parse_args()
     args.ticks_given = args.ticks is not None
     if args.collisions:
+        args.scenarios = args.names + (args.scenarios or []) or None
         run_collisions(args)
         return
     if args.ticks is None:
         args.ticks = ts.TIMED_TICKS
-    if args.scenarios is None:
-        args.scenarios = list(ts.SCENARIOS)
+    args.scenarios = args.names + (args.scenarios or []) or list(ts.SCENARIOS)
     bad = [n for n in args.scenarios if n not in ts.SCENARIOS]
     if bad:
         parser.error(f"unknown scenario(s) {', '.join(bad)}; valid: {', '.join(ts.SCENARIOS)}")
 
     placo_exe = placo_python(args)
-    use_placo = placo_exe is not None
+    pink_tick = None
     if not args.no_pink:
         sys.path.insert(0, str(HERE))
-        from peers.pink_tick import PinkTick
-
-    for name in args.scenarios:
-        benches = {f"wbik+{b}": WbikTick(name, b) for b in args.backend}
-        if args.hierarchical:
-            benches["wbik-hierarchical"] = WbikTick(name, args.backend[0], "hierarchical")
-        if not args.no_pink:
-            benches[f"pink+{args.pink_solver}"] = PinkTick(name, args.pink_solver)
-        pooled = {k: ([], []) for k in benches}
-        placo, ratios = [], {k: [] for k in benches if not k.startswith(f"wbik+{args.backend[0]}")}
-        if use_placo:
-            ratios["placo"] = []
-        main_key = f"wbik+{args.backend[0]}"
-        for r in range(args.rounds):
-            order = list(benches) if r % 2 == 0 else list(reversed(benches))
-            medians = {}
-            for key in order:
-                times, errors = time_ticks(benches[key], args.ticks, args.warmup)
-                pooled[key][0].append(times)
-                pooled[key][1].append(errors)
-                medians[key] = np.median(times)
-            if use_placo:  # alternate with a fresh wbik round so both see the same machine
-                p = placo_round(placo_exe, name, args.ticks, args.warmup)
-                placo.append(p)
-                times, errors = time_ticks(benches[main_key], args.ticks, args.warmup)
-                pooled[main_key][0].append(times)
-                pooled[main_key][1].append(errors)
-                ratios["placo"].append(np.median(times) * 1e6 / p["median_us"])
-            for key in ratios:
-                if key != "placo":
-                    ratios[key].append(medians[main_key] / medians[key])
-        robot = benches[main_key].robot
-        print(f"\n{name} (nv {robot.nv}), {args.rounds} rounds x {args.ticks} ticks")
-        stats = {k: figures(np.concatenate(t), np.concatenate(e)) for k, (t, e) in pooled.items()}
-        for key, f in stats.items():
-            print(line(key, f))
-        if placo:
-            print(line("placo", {"median_us": float(np.median([p["median_us"] for p in placo])),
-                                 "p99_us": float(np.median([p["p99_us"] for p in placo])),
-                                 "err_mean_mm": placo[0]["err_mean_mm"],
-                                 "err_max_mm": placo[0]["err_max_mm"]}))
-        for key, values in ratios.items():
-            if key == "wbik-hierarchical":  # the cost of strict priorities: hier / weighted
-                label, values = f"{key} / {main_key}", [1 / v for v in values]
-            else:
-                label = f"{main_key} / {key}"
-            print(f"  ratio {label:<36} {np.median(values):.3f} "
-                  f"(rounds: {', '.join(f'{v:.3f}' for v in values)})")
+        from peers.pink_tick import PinkTick as pink_tick
+    for group in scenario_groups(list(dict.fromkeys(args.scenarios))):
+        run_group(group, args, placo_exe, pink_tick)
 
 
 if __name__ == "__main__":

@@ -63,6 +63,9 @@ class PinkTick:
 
     def __init__(self, scenario_name: str, solver: str = "daqp"):
         self.scenario = sc = ts.SCENARIOS[scenario_name]
+        if sc.contacts:
+            raise ValueError(f"{scenario_name}: Pink has no hard contacts (equality "
+                             "constraints); its feet would be weighted tasks, as in the baseline")
         self.solver = solver
         self.solver_options = SOLVER_OPTIONS.get(solver, {})
         self.model, self.q_start = load_scenario_model(sc)
@@ -134,7 +137,8 @@ def run(
 
 def main(argv: list[str]) -> None:
     """Print the figures for the scenarios / solvers given (default: all of them)."""
-    scenarios = [a for a in argv if a in ts.SCENARIOS] or list(ts.SCENARIOS)
+    scenarios = [a for a in argv if a in ts.SCENARIOS] or [
+        n for n, sc in ts.SCENARIOS.items() if not sc.contacts]
     solvers = [a for a in argv if a in SOLVERS] or list(SOLVERS)
     print(f"{'scenario':8} {'solver':9} {'median us':>9} {'p99 us':>8}", end=" ")
     print(f"{'err mean mm':>11} {'max mm':>8}")

@@ -23,6 +23,15 @@ Equivalence with the Pink side (Pink costs c, see tick_scenarios):
   base is never limited); Pink uses a gain 0.5 on the distance to the limit.
 - PlaCo always adds a floating base: for ur5 / panda it is masked (mask_fbase), and the panda's
   locked fingers are masked DoFs (hard dq = 0 for each, held at q0), hence nv 6 and 7.
+- Contacts (talos_contacts): each sole is a frame task configured "hard" (PlaCo makes its
+  position and orientation tasks equality constraints of the QP), held at its start pose, and
+  the CoM is kept inside the support polygon by `add_com_polygon_constraint` (hard, margin
+  0.02 m): the hull of the soles' footprints at the start (the bottom corners of the bounding
+  box of each sole's collision mesh, as wbik's Contact takes them), clockwise as PlaCo wants.
+  PlaCo's polygon rows bound the CoM after the step (n . (c + J dq) <= b - margin), no damper.
+- Feet check (scenarios with fixed feet): after each tick, untimed, plain Pinocchio forward
+  kinematics on PlaCo's model gives each sole's drift from its start pose and the CoM's
+  distance inside that polygon (see tick_scenarios.FeetCheck).
 """
 
 from __future__ import annotations
@@ -97,9 +106,20 @@ class PlacoTick:
             task = solver.add_frame_task(frame, T0)
             task.configure(frame, "soft", ts.HAND_COST**2, ts.HAND_COST**2)
             self.moving.append((task.position(), frame, sign, T0[:3, 3].copy()))
-        for frame in sc.fixed:
+        for frame in sc.fixed:  # weighted feet, or hard contacts (equality constraints)
             task = solver.add_frame_task(frame, robot.get_T_world_frame(frame))
-            task.configure(frame, "soft", ts.FOOT_COST**2, ts.FOOT_COST**2)
+            task.configure(frame, "hard" if sc.contacts else "soft", ts.FOOT_COST**2,
+                           ts.FOOT_COST**2)
+        self.check = None
+        if sc.fixed:
+            footprints = [ts.footprint(ref_model, loader.robot.collision_model, f)
+                          for f in sc.fixed]
+            self.check = ts.FeetCheck(model, sc.fixed, footprints)
+            self.check.reset(self.q_start)
+        if sc.support_margin is not None:  # the hull at the start, clockwise
+            polygon = [v.copy() for v in self.check.vertices[::-1]]
+            solver.add_com_polygon_constraint(polygon, sc.support_margin).configure(
+                "support_polygon", "hard")
         if sc.com:
             solver.add_com_task(robot.com_world()).configure("com", "soft", ts.COM_COST**2)
         posture = solver.add_joints_task()
@@ -118,6 +138,13 @@ class PlacoTick:
         self._reset_state()
         for position_task, _, _, p0 in self.moving:
             position_task.target_world = p0
+        if self.check is not None:
+            self.check.reset(self.q_start)
+
+    def after_tick(self) -> None:
+        """The untimed check after a tick (feet drift, CoM inside the support)."""
+        if self.check is not None:
+            self.check(self.robot.state.q)
 
     def tick(self, k: int) -> float:
         """Run tick k; return the mean position error (m) of the moving frames after it."""
@@ -139,15 +166,18 @@ class PlacoTick:
 def run(scenario_name: str, ticks: int = ts.TIMED_TICKS, warmup: int = ts.WARMUP_TICKS) -> dict:
     """Time `ticks` ticks after `warmup` untimed ones: median / p99 (us), error mean / max (mm)."""
     bench = PlacoTick(scenario_name)
+    bench.reset()
     for k in range(warmup):
         bench.tick(k)
+        bench.after_tick()
     times, errors = np.empty(ticks), np.empty(ticks)
     clock = time.perf_counter
     for i, k in enumerate(range(warmup, warmup + ticks)):
         start = clock()
         errors[i] = bench.tick(k)
         times[i] = clock() - start
-    return {
+        bench.after_tick()
+    out = {
         "scenario": scenario_name,
         "median_us": 1e6 * float(np.median(times)),
         "p99_us": 1e6 * float(np.percentile(times, 99)),
@@ -155,6 +185,9 @@ def run(scenario_name: str, ticks: int = ts.TIMED_TICKS, warmup: int = ts.WARMUP
         "err_max_mm": 1e3 * float(errors.max()),
         "nv": bench.nv,
     }
+    if bench.check is not None:  # over the warm-up and timed ticks
+        out.update(bench.check.figures())
+    return out
 
 
 def main() -> None:
@@ -173,6 +206,8 @@ def main() -> None:
             f"p99 {r['p99_us']:.0f} us, error mean {r['err_mean_mm']:.4f} / "
             f"max {r['err_max_mm']:.4f} mm"
         )
+        if "feet_drift_m" in r:
+            print("  " + ts.FeetCheck.line(r))
 
 
 if __name__ == "__main__":
