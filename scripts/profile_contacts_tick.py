@@ -62,14 +62,14 @@ def instrument(bench) -> dict[str, Timed]:
     # (called by solve_constrained when there are rows, else by solve directly)
     backend.solve = timers["    backend.solve (DaqpBackend)"] = Timed(backend.solve)
     backend._solve = timers["      daqp.solve (C call)"] = Timed(backend._solve)
-    stack.limit_step = timers["  limit_step"] = Timed(stack.limit_step)
+    stack.finish_step = timers["  finish_step"] = Timed(stack.finish_step)
     return timers
 
 
 ORDER = ["tick (whole: targets, solve, integrate)", "solve (whole)", "  Stack.build",
          "    constraint_rows", "      Contact.rows", "      SupportPolygon.rows",
          "  solve_constrained (elastic.py)", "    backend.solve (DaqpBackend)",
-         "      daqp.solve (C call)", "  limit_step"]
+         "      daqp.solve (C call)", "  finish_step"]
 
 
 def _share(timer: Timed, fn):
@@ -179,7 +179,8 @@ def standalone(name: str, repeat: int = 2000) -> dict[str, float]:
     J = np.empty((6, nv))
     clock("    Contact.residual (Jlog6, frame Jacobian, log6)",
           lambda: contact.residual(conf, J))
-    clock("limit_step", lambda: stack.limit_step(conf, np.zeros(nv)))
+    clock("finish_step (step-end check)",
+          lambda: stack.finish_step(conf, np.zeros(nv), qp.lb, qp.ub))
     _interleaved(cases, out, repeat)
     rows_sum = sum(v for k, v in out.items() if k.startswith("  ") and k.endswith(".rows"))
     out["  ConstraintRows assembly (constraint_rows less the rows)"] = (

@@ -344,3 +344,44 @@ def test_support_polygon_follows_the_phases():
     assert len(rows.E) == 6
     assert np.ptp(one[:, 1]) < 0.5 * np.ptp(both[:, 1])  # only the right foot's width
     assert SupportPolygonSpec().margin == 0.01  # the documented default
+
+
+def _hands_on_circles(project: bool, ticks: int = 160):
+    """TALOS on hard feet, both hands on 10 cm circles at 0.5 Hz: near tick 118 a wrist meets
+    its limit and the legs' step jumps from ~3 to ~20 mrad (the feet drift 4.5e-5 m in that
+    tick unless the step's end is checked). The q per tick."""
+    robot = wbik.load_robot("talos")
+    conf = wbik.Configuration(robot)
+    feet = [wbik.Contact(robot, f"{s}_sole_link") for s in ("left", "right")]
+    hands = [(wbik.FrameTask(robot, f"gripper_{s}_base_link"), sign)
+             for s, sign in (("left", 1.0), ("right", -1.0))]
+    com, posture = wbik.ComTask(robot), wbik.PostureTask(robot, 1e-6)
+    for t in [h for h, _ in hands] + [com, posture]:
+        t.set_target_from_configuration(conf)
+    stack = wbik.Stack(robot.nv, [h for h, _ in hands] + [com, posture],
+                       [wbik.ConfigurationLimit(robot), *feet])
+    if not project:
+        stack._step_end = None
+    solver = wbik.WeightedSolver(stack)
+    start = [h.target.copy() for h, _ in hands]
+    qs = [conf.q.copy()]
+    w = 2 * np.pi * 0.5
+    for k in range(1, ticks + 1):
+        t = k * 0.005
+        for (h, sign), p0 in zip(hands, start):
+            h.set_target(pin.SE3(p0.rotation, p0.translation + 0.1 * np.array(
+                [0.0, sign * np.sin(w * t), 1 - np.cos(w * t)])))
+        conf.integrate(solver.solve(conf, 0.005))
+        qs.append(conf.q.copy())
+    return np.array(qs), stack
+
+
+def test_a_jumping_step_is_projected_back_onto_the_contacts():
+    plain = Plain("talos")
+    qs, stack = _hands_on_circles(project=True)
+    feet = {f"{k}_foot": v for k, v in talos_feet(plain).items()}
+    check_run(plain, qs, 0.005, feet)  # within 1e-6 at every tick
+    assert stack._step_end.corrections >= 1
+    twin, _ = _hands_on_circles(project=False)  # without the step-end check
+    with pytest.raises(AssertionError):
+        check_run(plain, twin, 0.005, feet)

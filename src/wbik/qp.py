@@ -15,7 +15,10 @@ class ConstraintRows:
 
     Row counts may change from tick to tick (a collision pair comes within range). Rows whose
     ``relax_*`` flag is set may be relaxed by a heavily penalised slack when they cannot all hold
-    (see ``solvers.elastic``); ``labels`` name each row (``constraint/what``) for reports.
+    (see ``solvers.elastic``). ``sources`` are the constraints that gave the rows, in order:
+    their ``labels`` (``constraint/what``) name each row for reports. ``stacked``, when set,
+    is the same rows as one block for back ends that take them so: ``([C; E], [l; f],
+    [u; f])``.
     """
 
     C: np.ndarray
@@ -25,9 +28,16 @@ class ConstraintRows:
     f: np.ndarray
     relax_inequality: np.ndarray  # bool per row of C
     relax_equality: np.ndarray  # bool per row of E
-    labels_inequality: list[str] = field(default_factory=list)
-    labels_equality: list[str] = field(default_factory=list)
+    sources: tuple = ()
+    stacked: tuple | None = None
 
+    @property
+    def labels_inequality(self) -> list[str]:
+        return [name for c in self.sources if c.kind == "inequality" for name in c.labels]
+
+    @property
+    def labels_equality(self) -> list[str]:
+        return [name for c in self.sources if c.kind == "equality" for name in c.labels]
 
 
 @dataclass

@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from .configuration import Configuration
+from .constraints.contact import Contact, StepEndCheck
 from .errors import UnknownNameError, WbikError
 from .qp import INF, QP, ConstraintRows
 from .tasks.base import Task, check_unique_names
@@ -48,6 +49,9 @@ class Stack:
         self._inequality = [c for c in constraints if c.kind == "inequality"]
         self._equality = [c for c in constraints if c.kind == "equality"]
         self._rate_dt = self._dt = None
+        self._row_buffers = {}  # row counts -> (ConstraintRows, A, lower, upper)
+        contacts = [c for c in self._equality if isinstance(c, Contact)]
+        self._step_end = StepEndCheck(contacts) if contacts else None
         self._rate_lb, self._rate_ub = np.zeros(nv), np.zeros(nv)
         self.regularization = regularization
 
@@ -123,35 +127,64 @@ class Stack:
         return bool(self._inequality or self._equality)
 
     def constraint_rows(self, conf: Configuration, dt: float) -> ConstraintRows | None:
-        """The general rows of every constraint at conf, stacked (None if there are none)."""
+        """The general rows of every constraint at conf, stacked (None if there are none).
+
+        Written into buffers kept per set of row counts (they change only when a collision
+        pair comes within range or a contact switches), overwritten at the next call."""
         if not self.has_rows:
             return None
-        nv, ineq, eq = self.nv, [], []
-        for c in self._inequality:
-            C, low, up = c.rows(conf, dt)
-            ineq.append((C, low, up, np.full(len(C), c.relaxable), c.labels))
-        for c in self._equality:
-            E, f = c.rows(conf, dt)
-            eq.append((E, f, np.full(len(E), c.relaxable), c.labels))
-        empty = np.zeros((0, nv)), np.zeros(0), np.zeros(0, dtype=bool)
-        return ConstraintRows(
-            np.vstack([r[0] for r in ineq] + [empty[0]]),
-            np.concatenate([r[1] for r in ineq] + [empty[1]]),
-            np.concatenate([r[2] for r in ineq] + [empty[1]]),
-            np.vstack([r[0] for r in eq] + [empty[0]]),
-            np.concatenate([r[1] for r in eq] + [empty[1]]),
-            np.concatenate([r[3] for r in ineq] + [empty[2]]),
-            np.concatenate([r[2] for r in eq] + [empty[2]]),
-            [name for r in ineq for name in r[4]], [name for r in eq for name in r[3]])
+        ineq = [c.rows(conf, dt) for c in self._inequality]
+        eq = [c.rows(conf, dt) for c in self._equality]
+        key = tuple(len(r[0]) for r in ineq) + tuple(len(r[0]) for r in eq)
+        entry = self._row_buffers.get(key)
+        if entry is None:
+            entry = self._row_buffers[key] = self._allocate_rows(ineq, eq)
+        rows, A, lower, upper = entry
+        start = 0
+        for C, low, up in ineq:
+            end = start + len(C)
+            A[start:end] = C
+            lower[start:end] = low
+            upper[start:end] = up
+            start = end
+        for E, f in eq:
+            end = start + len(E)
+            A[start:end] = E
+            lower[start:end] = f
+            upper[start:end] = f
+            start = end
+        return rows
 
-    def limit_step(self, conf: Configuration, dq: np.ndarray) -> float:
-        """The fraction of the step dq that the constraints allow once it is taken (1 when
-        none checks the step's end: only collision avoidance does, see there)."""
+    def _allocate_rows(self, ineq, eq):
+        """Buffers for rows of these counts, and the ConstraintRows of views on them."""
+        if len(self._row_buffers) > 64:  # many collision row counts: do not grow forever
+            self._row_buffers.clear()
+        mi, me = sum(len(r[0]) for r in ineq), sum(len(r[0]) for r in eq)
+        A, lower, upper = np.zeros((mi + me, self.nv)), np.zeros(mi + me), np.zeros(mi + me)
+        relax = np.concatenate(
+            [np.full(len(r[0]), c.relaxable) for c, r in zip(self._inequality, ineq)]
+            + [np.full(len(r[0]), c.relaxable) for c, r in zip(self._equality, eq)]
+            + [np.zeros(0, dtype=bool)])
+        rows = ConstraintRows(A[:mi], lower[:mi], upper[:mi], A[mi:], lower[mi:], relax[:mi],
+                              relax[mi:], (*self._inequality, *self._equality),
+                              (A, lower, upper))
+        return rows, A, lower, upper
+
+    def finish_step(self, conf: Configuration, dq: np.ndarray, lb: np.ndarray,
+                    ub: np.ndarray) -> tuple[np.ndarray, float]:
+        """The step dq (inside the box [lb, ub]) as the constraints allow it once taken, and
+        the fraction of it kept: collision avoidance may shorten it (see there), then
+        contacts left off their poses by its second-order error are projected back
+        (``StepEndCheck``)."""
         fraction = 1.0
         for c in self._inequality:
             if hasattr(c, "limit_step"):
                 fraction = min(fraction, c.limit_step(conf, dq))
-        return fraction
+        if fraction < 1.0:
+            dq = dq * fraction
+        if self._step_end is not None:
+            dq = self._step_end.project(conf, dq, lb, ub)
+        return dq, fraction
 
     def build(self, conf: Configuration, dt: float) -> QP:
         """Evaluate all tasks and constraints at conf (already updated) into the QP."""

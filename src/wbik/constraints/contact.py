@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
+import scipy.linalg.lapack
 
 from ..configuration import LOCAL, WORLD_ALIGNED, Configuration
 from ..errors import WbikError
@@ -39,6 +40,10 @@ from ..tasks.frame import as_pose
 
 CONTACT_TYPES = ("surface", "point")
 DRIFT_CAP = 1e-4  # m or rad: a larger "drift" is a tick that did not hold the rows
+# m or rad: below this residual Jlog6 is the identity to 5e-8 relative, which moves the step
+# by less than 1e-10 m
+JLOG_IDENTITY = 1e-7
+PROJECTION_TOLERANCE = 2e-7  # m or rad a contact may end a step off before it is projected
 
 
 @dataclass(frozen=True)
@@ -126,7 +131,7 @@ class Contact:
         self._E, self._f = np.zeros((self.dim, robot.nv)), np.zeros(self.dim)
         self._none = np.zeros((0, robot.nv)), np.zeros(0)
         self.pose: pin.SE3 | None = None  # the pose held in the current phase
-        self.version = 0  # counts the poses held so far: caches of the support key on it
+        self.version = 0  # counts the switches and poses held: caches of the support key on it
         self._phase: int | None = None  # index of the current phase (None: not holding)
         self._held: int | None = None  # the phase whose pose is held
         self._predicted: np.ndarray | None = None  # the residual the last rows predicted
@@ -138,7 +143,9 @@ class Contact:
 
     def update(self, t: float) -> None:
         """Switch to the phase covering a tick that ends at t (none: the contact is off)."""
-        self._phase = next((k for k, p in enumerate(self.phases) if p.covers(t)), None)
+        phase = next((k for k, p in enumerate(self.phases) if p.covers(t)), None)
+        if phase != self._phase:
+            self._phase, self.version = phase, self.version + 1
 
     def hold(self, conf: Configuration) -> None:
         """Hold the current phase's pose (or the frame's pose at conf, if it gives none)."""
@@ -184,11 +191,21 @@ class Contact:
         """The residual e to the held pose (see the module), its Jacobian written into J."""
         if self.type == "surface":
             error = self.pose.actInv(conf.oMf[self.frame_id])
-            np.dot(pin.Jlog6(error),
-                   pin.getFrameJacobian(conf.model, conf.data, self.frame_id, LOCAL), out=J)
-            return pin.log6(error).vector
+            e = pin.log6(error).vector
+            J_local = pin.getFrameJacobian(conf.model, conf.data, self.frame_id, LOCAL)
+            if np.abs(e).max() < JLOG_IDENTITY:
+                J[:] = J_local  # Jlog6 = I + O(|e|): the difference is below round-off here
+            else:
+                np.dot(pin.Jlog6(error), J_local, out=J)
+            return e
         J[:] = pin.getFrameJacobian(conf.model, conf.data, self.frame_id, WORLD_ALIGNED)[:3]
         return conf.oMf[self.frame_id].translation - self.pose.translation
+
+    def corrected(self, residual: np.ndarray) -> None:
+        """The step's end was projected back onto the pose from ``residual`` (``StepEndCheck``):
+        the next rows estimate the drift as if the step had been taken alone."""
+        if self._predicted is not None:
+            self._predicted = self._predicted - residual
 
     def errors(self, conf: Configuration) -> dict[str, float]:
         """How far the frame is from the held pose: position (m) and, for a surface contact,
@@ -261,3 +278,67 @@ def _local_points(shape) -> np.ndarray:
     lo, hi = np.asarray(box.min_), np.asarray(box.max_)
     return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
                      for z in (lo[2], hi[2])])
+
+
+class StepEndCheck:
+    """Contacts checked at the end of each step, and projected back onto their poses when
+    the step's second-order error left them off by more than ``PROJECTION_TOLERANCE``.
+
+    The rows hold a contact to first order in the step, and their drift term takes back the
+    second-order error of a smooth motion; a step that jumps (a joint meets its limit and
+    the rest of the body makes up for it, seen: leg steps from 3 to 20 mrad in one tick)
+    can still leave a foot ~5e-5 m off. Then one Gauss-Newton step on the contacts alone,
+    the least-norm correction at the step's end, brings them back to ~1e-9 before the step
+    is returned. Checking costs one forward-kinematics pass per tick; the correction, rarely
+    needed, one kinematics pass and a small solve.
+    """
+
+    def __init__(self, contacts: list[Contact]):
+        self.contacts = contacts
+        robot = contacts[0].robot
+        self.model = robot.model
+        self._trial = Configuration(robot, frames=[c.frame_id for c in contacts])
+        rows = sum(c.dim for c in contacts)
+        self._J, self._e = np.zeros((rows, robot.nv)), np.zeros(rows)
+        self._dposv = scipy.linalg.lapack.dposv
+        self.corrections = 0  # steps corrected so far
+
+    def project(self, conf: Configuration, dq: np.ndarray, lb: np.ndarray,
+                ub: np.ndarray) -> np.ndarray:
+        """dq, or the step corrected so that every holding contact ends on its pose (the
+        correction is kept inside the box [lb, ub])."""
+        holding = [c for c in self.contacts if c.active and c.pose is not None]
+        if not holding:
+            return dq
+        model, trial = self.model, self._trial
+        q_end = pin.integrate(model, conf.q, dq)
+        pin.forwardKinematics(model, trial.data, q_end)
+        worst = 0.0
+        for c in holding:
+            placement = pin.updateFramePlacement(model, trial.data, c.frame_id)
+            error = c.pose.actInv(placement)
+            if c.type == "surface":
+                worst = max(worst, np.abs(pin.log6(error).vector).max())
+            else:
+                worst = max(worst, np.abs(placement.translation - c.pose.translation).max())
+        if worst <= PROJECTION_TOLERANCE:
+            return dq
+        trial.q = q_end  # (finite: integrated from a checked q and a finite step)
+        trial.update_kinematics()  # the Jacobians at the step's end
+        m = sum(c.dim for c in holding)
+        J, e, start = self._J[:m], self._e[:m], 0
+        for c in holding:
+            e[start:start + c.dim] = c.residual(trial, J[start:start + c.dim])
+            start += c.dim
+        # the least-norm correction: delta = -J^T (J J^T)^-1 e (LAPACK's Cholesky solve)
+        _, y, info = self._dposv(J.dot(J.T), e)
+        if info != 0:  # the contacts' rows are dependent: leave the step as it is
+            return dq
+        delta = -J.T.dot(y)
+        start = 0
+        for c in holding:  # what the step alone would have left: the drift to learn from
+            c.corrected(e[start:start + c.dim])
+            start += c.dim
+        self.corrections += 1
+        corrected = pin.difference(model, conf.q, pin.integrate(model, q_end, delta))
+        return np.minimum(np.maximum(corrected, lb), ub)

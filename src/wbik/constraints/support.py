@@ -63,7 +63,7 @@ class SupportPolygon:
     def polygon(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(normals k x 2, offsets k, vertices in order) of the unshrunk polygon of the
         contacts holding now: n . x <= b inside. Empty when no contact holds."""
-        key = tuple((c.active, c.version) for c in self.contacts)
+        key = tuple([c.version for c in self.contacts])
         if key != self._key:
             points = [c.support_points()[:, :2] for c in self.contacts]
             points = np.vstack(points) if points else np.zeros((0, 2))
@@ -84,6 +84,9 @@ class SupportPolygon:
                 self.vertices = np.zeros((0, 2))
             self.labels = [f"{self.name}/edge{k}" for k in range(len(self.offsets))]
             self._key = key
+            k = len(self.offsets)
+            self._bound = self.offsets - (self.margin + ROW_MARGIN)  # the shrunk polygon
+            self._rows, self._lower = np.zeros((k, self._rows.shape[1])), np.full(k, -INF)
         return self.normals, self.offsets, self.vertices
 
     def distance_inside(self, com_xy: np.ndarray) -> float:
@@ -98,12 +101,11 @@ class SupportPolygon:
         """(C, l, u): one row per edge of the polygon of the contacts holding now."""
         for c in self.contacts:  # a contact that just started holds its pose first
             c.sync(conf)
-        normals, offsets, _ = self.polygon()
-        com = conf.com()
-        self._rows = normals @ conf.com_jacobian()[:2]
-        gap = offsets - (self.margin + ROW_MARGIN) - normals @ com[:2]
+        normals = self.polygon()[0]
+        np.dot(normals, conf.com_jacobian()[:2], out=self._rows)
+        gap = self._bound - normals.dot(conf.com()[:2])
         self._upper = min(1.0, self.gain * dt) * gap
-        return self._rows, np.full(len(offsets), -INF), self._upper
+        return self._rows, self._lower, self._upper
 
     def active_rows(self, dq: np.ndarray, tolerance: float = 1e-9) -> int:
         """How many of the last tick's rows the step dq holds at their bound."""

@@ -64,6 +64,21 @@ class DaqpBackend:
         return x if exitflag > 0 else None
 
 
+    def solve_stacked(self, H, g, lb, ub, mi, A, lower, upper):
+        """The same with the rows given as one block: ``lower <= A x <= upper``, its first
+        ``mi`` rows inequalities, the others equalities (lower = upper)."""
+        n, m = len(g), len(A)
+        key = ("stacked", n, mi, m)
+        if key not in self._cache:
+            sense = np.zeros(n + m, dtype=np.intc)
+            sense[n + mi:] = 5
+            self._cache[key] = sense
+        x, _, exitflag, _ = self._solve(H, g, A, np.concatenate((ub, upper)),
+                                        np.concatenate((lb, lower)), self._cache[key],
+                                        **self._settings)
+        return x if exitflag > 0 else None
+
+
 class ProxsuiteBackend:
     """proxqp dense. One solver object per problem shape lives across ticks, warm-started
     from its previous primal and dual solution."""

@@ -41,11 +41,16 @@ def solve_constrained(backend, H, g, lb, ub, rows: ConstraintRows | None = None,
     ``relaxed`` maps the label of every row that x violates to the violation."""
     if rows is None:
         return _call(backend.solve, H, g, lb, ub, None, None, None, E, f), {}
-    C, l, u, E_all, f_all = _stacked(rows, E, f)
-    x = _call(backend.solve, H, g, lb, ub, C, l, u, E_all, f_all)
-    soft_i, soft_e = np.flatnonzero(rows.relax_inequality), np.flatnonzero(rows.relax_equality)
-    if x is not None or not (len(soft_i) or len(soft_e)):
+    if E is None and rows.stacked is not None and hasattr(backend, "solve_stacked"):
+        x = _call(backend.solve_stacked, H, g, lb, ub, len(rows.C), *rows.stacked)
+    else:
+        C, l, u, E_all, f_all = _stacked(rows, E, f)
+        x = _call(backend.solve, H, g, lb, ub, C, l, u, E_all, f_all)
+    if x is not None:
         return x, {}
+    soft_i, soft_e = np.flatnonzero(rows.relax_inequality), np.flatnonzero(rows.relax_equality)
+    if not (len(soft_i) or len(soft_e)):
+        return None, {}
     return _elastic(backend, H, g, lb, ub, rows, E, f, soft_i, soft_e)
 
 
@@ -107,4 +112,4 @@ def relax_to(rows: ConstraintRows, dq: np.ndarray) -> ConstraintRows:
     Cdq = rows.C @ dq
     return ConstraintRows(rows.C, np.minimum(rows.l, Cdq), np.maximum(rows.u, Cdq), rows.E,
                           rows.E @ dq, rows.relax_inequality, rows.relax_equality,
-                          rows.labels_inequality, rows.labels_equality)
+                          rows.sources)

@@ -128,8 +128,8 @@ class HierarchicalSolver:
             self._dq = np.minimum(np.maximum(dq, self._lb), self._ub)
             report.ok, report.status = True, "relaxed" if relaxed else "solved"
             if rows is not None:
-                report.step_fraction = self.stack.limit_step(conf, self._dq)
-                self._dq *= report.step_fraction
+                self._dq, report.step_fraction = self.stack.finish_step(conf, self._dq,
+                                                                        self._lb, self._ub)
         else:
             self.failures += 1
             self._dq = np.zeros(self.stack.nv)

@@ -61,8 +61,8 @@ class WeightedSolver:
             self._dq = np.minimum(np.maximum(x, qp.lb), qp.ub)
             report.ok, report.status = True, "relaxed" if relaxed else "solved"
             if qp.constraints is not None:
-                report.step_fraction = self.stack.limit_step(conf, self._dq)
-                self._dq *= report.step_fraction
+                self._dq, report.step_fraction = self.stack.finish_step(conf, self._dq,
+                                                                        qp.lb, qp.ub)
         else:
             self.failures += 1
             self._dq = np.zeros(self.stack.nv)
