@@ -33,8 +33,9 @@ from peers import add_placo_options, placo_python
 HERE = Path(__file__).resolve().parent
 
 
-def wbik_side(name: str, poses: np.ndarray) -> dict:
-    """Solve every target with one IKSolver (set up once, as a robot program would)."""
+def wbik_side(name: str, poses: np.ndarray, analytic: bool = True) -> dict:
+    """Solve every target with one IKSolver (set up once, as a robot program would); with
+    ``analytic``, seeded by the closed form where the chain has one."""
     spec = sc.IK_ROBOTS[name]
     full = sc.load_full(name)
     locked = sc.locked_joints(name, full.model)
@@ -43,9 +44,10 @@ def wbik_side(name: str, poses: np.ndarray) -> dict:
     assert model.nq == robot.nq and list(model.names) == list(robot.model.names)
     task = wbik.FrameTask(robot, spec.frame)
     solver = wbik.IKSolver(robot, [task], position_tolerance=sc.SUCCESS_POS,
-                           orientation_tolerance=sc.SUCCESS_ROT, time_budget=sc.BUDGET_S)
+                           orientation_tolerance=sc.SUCCESS_ROT, time_budget=sc.BUDGET_S,
+                           analytic=analytic)
     data, fid = model.createData(), model.getFrameId(spec.frame)
-    ok, times, iterations, stalled = [], [], [], 0
+    ok, times, iterations, stalled, paths = [], [], [], 0, {}
     clock, cpu_clock = time.perf_counter, time.thread_time
     for T in poses:
         task.set_target(pin.SE3(T))
@@ -56,12 +58,14 @@ def wbik_side(name: str, poses: np.ndarray) -> dict:
         ok.append(success)
         times.append(elapsed)
         iterations.append(result.iterations)
+        paths[result.path or "none"] = paths.get(result.path or "none", 0) + 1
         # A failure during which this thread was off the CPU for over 1 ms: the machine (this
         # VM is descheduled for up to ~15 ms at times), not the solver, spent the budget.
         stalled += not success and elapsed - cpu > 1e-3
     out = sc.summarize(ok, times)
     out["median_iterations"] = float(np.median(iterations))
     out["failures_off_cpu"] = stalled
+    out["paths"] = paths
     return out
 
 
@@ -88,6 +92,9 @@ def row(label: str, rounds: list[dict]) -> str:
 
     extra = f", {each('median_iterations', '.0f')} iterations" \
         if "median_iterations" in rounds[0] else ""
+    if "paths" in rounds[0]:
+        extra += ", converged by " + " / ".join(
+            ", ".join(f"{k} {v}" for k, v in sorted(r["paths"].items())) for r in rounds)
     off_cpu = sum(r.get("failures_off_cpu", 0) for r in rounds)
     if off_cpu:
         extra += f" ({off_cpu} failures off the CPU > 1 ms)"
@@ -104,6 +111,8 @@ def main() -> None:
     parser.add_argument("--robots", nargs="+", default=list(sc.IK_ROBOTS),
                         choices=list(sc.IK_ROBOTS))
     parser.add_argument("--no-pink", action="store_true")
+    parser.add_argument("--numerical", action="store_true",
+                        help="also run wbik without the closed-form seeds (wbik-num)")
     add_placo_options(parser)
     args = parser.parse_args()
     placo_exe = placo_python(args)
@@ -111,6 +120,8 @@ def main() -> None:
     for i, name in enumerate(args.robots):
         poses, qs = sc.make_targets(name, args.n, args.seed)
         sides = {"wbik": lambda: wbik_side(name, poses)}
+        if args.numerical:
+            sides["wbik-num"] = lambda: wbik_side(name, poses, analytic=False)
         if not args.no_pink:
             sides["pink"] = lambda: pink_side(name, poses)
         if use_placo:

@@ -1,5 +1,6 @@
 """wbik: whole-body inverse kinematics on Pinocchio, solved as a QP each control tick."""
 
+from .analytic import AnalyticIK, analytic_ik
 from .configuration import Configuration
 from .collision import CollisionScene, Obstacle
 from .constraints import (CollisionAvoidance, ConfigurationLimit, Contact, Phase, SupportPolygon,
@@ -20,7 +21,7 @@ __version__ = "0.1.0"
 __all__ = [
     "Robot", "load_robot", "Configuration", "Stack", "QP",
     "WeightedSolver", "HierarchicalSolver", "ClassicalSolver",
-    "solve_ik", "IKSolver", "IKResult",
+    "solve_ik", "IKSolver", "IKResult", "analytic_ik", "AnalyticIK",
     "Task", "FrameTask", "PositionTask", "OrientationTask", "VectorTask",
     "RelativePositionTask", "RelativeVectorTask", "RelativeFrameTask", "AlignmentTask",
     "RelativeAlignmentTask", "ComTask", "PostureTask", "DampingTask", "JointLimitTask",

@@ -359,14 +359,18 @@ def srdf(robot, samples, out_path, seed, jobs, exact_meshes):
                    "self-collision pair (see `wbik frames ROBOT --collisions`).")
 @click.option("--safety-distance", type=click.FloatRange(min=0), default=0.01,
               show_default=True, help="m, with --self-collision.")
+@click.option("--all", "every", is_flag=True,
+              help="Print every closed-form solution inside the limits (a pose: needs "
+                   "--quat-wxyz), nearest the default posture first.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
 @_user_errors
 def ik(robot, frame, position, quat_wxyz, locked, time_budget, seed, self_collision,
-       safety_distance, as_json):
+       safety_distance, every, as_json):
     """Solve inverse kinematics for one frame and print the joint values by name.
 
     Exit code 0 when converged, 3 when not (the best configuration found is still printed,
-    with its residual), 2 on bad input.
+    with its residual), 2 on bad input. With --all: every closed-form solution; exit 3 when
+    the target has none.
     """
     import numpy as np
 
@@ -375,6 +379,9 @@ def ik(robot, frame, position, quat_wxyz, locked, time_budget, seed, self_collis
 
     r = load_robot(robot, locked_joints=list(locked) or None)
     goal = (np.array(position), np.array(quat_wxyz)) if quat_wxyz else np.array(position)
+    if every:
+        _print_every(r, frame, goal, as_json)
+        return
     scene = None
     if self_collision:
         from .collision import CollisionScene
@@ -398,6 +405,40 @@ def ik(robot, frame, position, quat_wxyz, locked, time_budget, seed, self_collis
         click.echo(f"{result.status} in {result.time * 1e3:.2f} ms ({result.iterations} "
                    f"iterations, {result.restarts} restarts); {detail}")
     sys.exit(0 if result.converged else 3)
+
+
+def _print_every(r, frame: str, goal, as_json: bool) -> None:
+    """Every closed-form solution of a pose target (``wbik ik --all``)."""
+    from .analytic import AnalyticIK, AnalyticSweep
+    from .errors import WbikError
+    from .tasks.frame import as_pose
+
+    if not isinstance(goal, tuple):
+        raise WbikError("--all solves a pose: give --quat-wxyz too")
+    try:
+        solver = AnalyticIK(r, frame)
+    except WbikError as exc:
+        if "lock one of them" not in str(exc):
+            raise
+        solver = AnalyticSweep(r, frame)  # a 7-joint arm: its last joint swept
+    result = solver.solve(as_pose(goal), r.q0)
+    solutions = result.every()
+    m = r.model
+    names = [m.names[j] for j in range(1, m.njoints) if m.nqs[j] == 1]
+    idx = [m.idx_qs[m.getJointId(n)] for n in names]
+    if as_json:
+        click.echo(json.dumps({"robot": r.name, "frame": frame, "family": solver.family,
+                               "polished": result.polished, "solutions": [
+                                   {n: float(q[i]) for n, i in zip(names, idx)}
+                                   for q in solutions]}, indent=2))
+    else:
+        click.echo(f"{len(solutions)} solutions ({solver.family}"
+                   f"{', polished' if result.polished else ''}), nearest the default posture "
+                   "first; rad")
+        click.echo("  # " + " ".join(f"{n[-10:]:>10}" for n in names))
+        for k, q in enumerate(solutions):
+            click.echo(f"{k + 1:>3} " + " ".join(f"{q[i]:+10.5f}" for i in idx))
+    sys.exit(0 if solutions else 3)
 
 
 if __name__ == "__main__":

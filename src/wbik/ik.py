@@ -44,6 +44,9 @@ class IKResult:
     # smallest pair distance at q with a collision scene (m; None without one, or when no
     # pair is within the influence distance)
     min_distance: float | None = None
+    # which path converged: "analytic" (a closed-form solution, as it is), "numerical from
+    # an analytic seed", "numerical" (from q_init or a random restart); "" if none did
+    path: str = ""
 
     @property
     def status(self) -> str:
@@ -179,7 +182,7 @@ class IKSolver:
     def __init__(self, robot: Robot, tasks: list[Task], *, position_tolerance: float = 1e-6,
                  orientation_tolerance: float = 1e-5, tolerance: float = 1e-6,
                  time_budget: float = 0.005, max_restarts: int | None = None, seed: int = 0,
-                 limits: bool = True, collisions=None, contacts=()):
+                 limits: bool = True, collisions=None, contacts=(), analytic: bool = True):
         check_unique_names(tasks)
         for t in tasks:
             if t.selection is not None:
@@ -237,6 +240,13 @@ class IKSolver:
         self._vector_space = robot.model.nq == nv
         self._full_box = (self._vector_space and self._has_box and not self._has_wrap
                           and np.array_equal(qi, np.arange(nv)) and np.array_equal(vi, qi))
+        # the closed form of a lone pose target seeds the iteration (where one exists)
+        self.analytic = None
+        if analytic and len(tasks) == 1 and type(tasks[0]) is FrameTask and limits \
+                and collisions is None and not self.contacts:
+            from .analytic import seeder
+
+            self.analytic = seeder(robot, robot.model.frames[tasks[0].frame_id].name)
 
     def _step(self, q, current, mu):
         """The damped Gauss-Newton step (J^T W J + mu I) dq = -J^T W e inside the box (and,
@@ -345,7 +355,18 @@ class IKSolver:
                 c.sync(conf)
         near_goal = NEAR_GOAL * self._cost_tol
         iterations = restarts = 0
-        q = q_start
+        # the starts: the closed form's solutions (nearest q_start first), then q_start
+        seeds = []
+        if self.analytic is not None:
+            exact = self.analytic.solve(self.tasks[0].target, q_start).solutions
+            if len(exact):  # the nearest is exact to ~1e-11: checked, it needs no iteration
+                q_done, residuals = self._residuals(exact[0])
+                if all(residuals[name][key] <= tol for name, key, tol in self._tolerances):
+                    return IKResult(q_done, True, residuals, 1, 0, clock() - t0, None,
+                                    "analytic")
+            seeds = [(q, "analytic") for q in exact]
+        seeds.append((q_start, "numerical"))
+        q, kind = seeds.pop(0)
         while True:
             current.evaluate(conf, q)
             mu, history = MU_START, [current.cost]
@@ -358,8 +379,10 @@ class IKSolver:
                     if all(residuals[name][key] <= tol for name, key, tol in self._tolerances):
                         clear, d = self._clear(q_done)
                         if clear:
+                            path = kind if kind == "numerical" or len(history) == 1 else \
+                                "numerical from an analytic seed"
                             return IKResult(q_done, True, residuals, iterations, restarts,
-                                            clock() - t0, d)
+                                            clock() - t0, d, path)
                         break  # on target but in collision: a new start
                 if clock() > deadline:
                     break
@@ -389,11 +412,15 @@ class IKSolver:
                     mu *= MU_INCREASE
                     if mu > MU_MAX:
                         break
-            if clock() > deadline or (self.max_restarts is not None
-                                      and restarts >= self.max_restarts):
+            if clock() > deadline:
+                break
+            if seeds:  # the next analytic solution, or q_start after them
+                q, kind = seeds.pop(0)
+                continue
+            if self.max_restarts is not None and restarts >= self.max_restarts:
                 break
             restarts += 1
-            q = robot.random_configuration(self.rng, base=q_start)
+            q, kind = robot.random_configuration(self.rng, base=q_start), "numerical"
         best_q, residuals = self._residuals(best_q)
         return IKResult(best_q, False, residuals, iterations, restarts, clock() - t0,
                         self._clear(best_q)[1])
