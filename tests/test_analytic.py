@@ -63,7 +63,7 @@ def test_every_solution_reproduces_the_pose_inside_the_limits(name, frame, lock)
     assert found == 100
 
 
-@pytest.mark.parametrize("name, frame, lock", CASES[:1] + CASES[2:])
+@pytest.mark.parametrize("name, frame, lock", CASES)
 def test_numerical_solutions_from_50_starts_are_among_the_analytic_ones(name, frame, lock):
     robot = wbik.load_robot(name)
     model, data = robot.model, robot.model.createData()
@@ -88,7 +88,9 @@ def test_numerical_solutions_from_50_starts_are_among_the_analytic_ones(name, fr
             res = numerical.solve(reduced.random_configuration(rng))
             if res.converged:
                 converged += 1
-                assert min(np.abs(res.q - s).max() for s in every) < 1e-4
+                # (a converged numerical q is within 1e-6 m of the pose: near a singularity
+                # that is up to ~1e-4 rad in the joints; branches lie radians apart)
+                assert min(np.abs(res.q - s).max() for s in every) < 1e-3
         assert converged >= 5
 
 

@@ -29,7 +29,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import WbikError
-from .robot import Robot
+from .robot import Robot, as_index
 from .tasks.frame import as_pose
 
 SNAP = 1e-5  # axis components (unitless) and offsets (m) below this are snapped to zero
@@ -141,7 +141,8 @@ class AnalyticIK:
         limited = dict(zip(robot.limited_q, zip(robot.lower, robot.upper)))
         self._limits = np.array([limited.get(i, (-np.inf, np.inf)) for i in self.q_index])
         self._lo, self._hi = self._limits[:, 0], self._limits[:, 1]
-        self._qi = np.array(self.q_index)
+        self._qi = as_index(self.q_index)  # a slice when contiguous
+        self._base_at_origin = not np.any(base_origin)
         self._none = np.zeros((0, model.nq))
         self._any_continuous = any(self.continuous)
         self._data = data
@@ -151,7 +152,8 @@ class AnalyticIK:
         the limits, nearest ``reference`` (default: the solver's reference q) first."""
         T = pose if isinstance(pose, pin.SE3) else as_pose(pose)
         ref = self.reference if reference is None else np.asarray(reference, dtype=float)
-        sol = self._eaik.calculate_IK(self._base.actInv(T).homogeneous)
+        sol = self._eaik.calculate_IK(T.homogeneous if self._base_at_origin else
+                                      self._base.actInv(T).homogeneous)
         Q, ls = sol.Q, sol.is_LS
         if ls.any():
             Q = Q[~ls]
@@ -159,14 +161,19 @@ class AnalyticIK:
             return AnalyticResult(self._none)
         a_ref = self._angles(ref)
         # per joint the whole-turn shift nearest the reference ...
-        S = Q + TURN * np.round((a_ref - Q) * (1.0 / TURN))
+        S = a_ref - Q  # (in place: each numpy call on these small arrays costs ~0.5 us)
+        S *= 1.0 / TURN
+        np.rint(S, out=S)
+        S *= TURN
+        S += Q
         outside = (S < self._lo) | (S > self._hi)
         if outside.any():  # ... else the nearest that is inside the limits, if one is
             S = self._into_limits(S, outside)
             if not len(S):
                 return AnalyticResult(self._none)
         D = S - a_ref
-        solutions = self._qs(ref, S[np.argsort((D * D).sum(axis=1), kind="stable")])
+        D *= D
+        solutions = self._qs(ref, S[D.sum(axis=1).argsort(kind="stable")])
         if self.snapped:
             polished = [q for q in (self._polish(q, T) for q in solutions) if q is not None]
             solutions = np.array(polished) if polished else self._none
