@@ -1,7 +1,7 @@
 """The ``wbik`` command: run, check, robots, frames, srdf, ik.
 
 Exit codes: 0 success, 2 user error (bad config, unknown name; one paragraph, no traceback),
-1 internal error.
+3 IK not converged, 130 interrupted (Ctrl-C), 1 internal error.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ import click
 import numpy as np
 
 from .errors import WbikError
+from .files import check_writable, write_text
 
 
 def _user_errors(fn):
@@ -27,6 +28,9 @@ def _user_errors(fn):
         except WbikError as exc:
             click.echo(f"wbik: error: {exc}", err=True)
             sys.exit(2)
+        except KeyboardInterrupt:  # Ctrl-C: the shell's convention, and no traceback
+            click.echo("wbik: interrupted", err=True)
+            sys.exit(130)
 
     return wrapper
 
@@ -73,10 +77,11 @@ def main():
 @_user_errors
 def run(config, summary_path, duration, dt, out_path, retime, max_acceleration, plot_path,
         viz, speed, show_collision, record_path, quiet):
-    """Run the task stack in CONFIG and print a summary table."""
+    """Run the task stack in CONFIG and print a summary table.
+
+    Every output is written whole or not at all; Ctrl-C exits with 130 and says which
+    outputs were written and which were left as they were."""
     from .config import load_setup
-    from .loop import run_setup
-    from .output import plot, write_trajectory
 
     if retime and not out_path:
         raise WbikError("--retime re-times the trajectory written by --out: give --out too")
@@ -84,7 +89,29 @@ def run(config, summary_path, duration, dt, out_path, retime, max_acceleration, 
                            (record_path, (".html",))):
         if path and Path(path).suffix not in suffixes:  # fail before the run, not after
             raise WbikError(f"{path}: the file name must end in {' or '.join(suffixes)}")
+    outputs = [p for p in (out_path, summary_path, plot_path, record_path) if p]
+    for path in outputs:
+        check_writable(path)
     setup = load_setup(config, duration=duration, dt=dt)
+    written = []  # the outputs complete so far, for an interruption's message
+    try:
+        _run(setup, config, summary_path, out_path, retime, max_acceleration, plot_path, viz,
+             speed, show_collision, record_path, quiet, written)
+    except KeyboardInterrupt:
+        kept = ", ".join(written) if written else "nothing"
+        untouched = [p for p in outputs if p not in written]
+        click.echo(f"wbik: interrupted; written: {kept}"
+                   + (f"; untouched (as they were): {', '.join(untouched)}" if untouched
+                      else ""), err=True)
+        sys.exit(130)
+
+
+def _run(setup, config, summary_path, out_path, retime, max_acceleration, plot_path, viz,
+         speed, show_collision, record_path, quiet, written):
+    """The run and its outputs (each complete or not written: see ``wbik.files``)."""
+    from .loop import run_setup
+    from .output import plot, write_trajectory
+
     ticks = int(round(setup.duration / setup.dt))
     log = None
     if viz or record_path:
@@ -117,10 +144,13 @@ def run(config, summary_path, duration, dt, out_path, retime, max_acceleration, 
                                   "acceleration_limit": r.acceleration_limit}
         else:
             write_trajectory(record, setup.robot, out_path)
+        written.append(out_path)
     if plot_path:
         plot(record, setup.robot, plot_path)
+        written.append(plot_path)
     if summary_path:
-        Path(summary_path).write_text(json.dumps(summary, indent=2) + "\n")
+        write_text(summary_path, json.dumps(summary, indent=2) + "\n")
+        written.append(summary_path)
     if not quiet:
         click.echo(format_summary(summary))
     if viz or record_path:  # obstacles drawn (moving, warning colour when near), and the
@@ -134,6 +164,7 @@ def run(config, summary_path, duration, dt, out_path, retime, max_acceleration, 
 
         record_html(setup.robot, record.q, record.dt, record_path, targets=log.series(),
                     show_collision=show_collision, **scene_view)
+        written.append(record_path)
         if not quiet:
             click.echo(f"replay written to {record_path}")
     if viz:
@@ -332,9 +363,7 @@ def srdf(robot, samples, out_path, seed, jobs, exact_meshes):
         raise WbikError(f"--samples must be at least 1, got {samples}")
     if jobs is not None and jobs < 1:
         raise WbikError(f"--jobs must be at least 1, got {jobs}")
-    folder = Path(out_path).resolve().parent
-    if not folder.is_dir():
-        raise WbikError(f"--out {out_path}: the folder {folder} does not exist")
+    check_writable(out_path, "--out")
     report = generate_srdf(robot, samples, out=out_path, seed=seed, jobs=jobs,
                            exact_meshes=exact_meshes)
     click.echo(report.summary())

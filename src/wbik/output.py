@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import WbikError
+from .files import atomic_path
 from .loop import RunRecord
 from .robot import Robot
 
@@ -66,14 +67,15 @@ def write_trajectory(record: RunRecord, robot: Robot, path: str | Path,
     for i, name in enumerate(coordinate_names(robot)):
         columns[f"q.{name}"] = np.asarray(qs)[:, i]
     columns.update(errors)
-    if path.suffix == ".npz":
-        np.savez_compressed(path, **columns)
-        return
-    with path.open("w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(columns)
-        for row in zip(*columns.values()):
-            writer.writerow([f"{v:.9g}" for v in row])
+    with atomic_path(path) as tmp:  # whole or not at all
+        if path.suffix == ".npz":
+            np.savez_compressed(tmp, **columns)
+            return
+        with tmp.open("w", newline="") as f:
+            writer = csv.writer(f)
+            writer.writerow(columns)
+            for row in zip(*columns.values()):
+                writer.writerow([f"{v:.9g}" for v in row])
 
 
 def plot(record: RunRecord, robot: Robot, path: str | Path) -> None:
@@ -115,5 +117,6 @@ def plot(record: RunRecord, robot: Robot, path: str | Path) -> None:
     axes[-1].set_xlabel("time (s)")
     fig.suptitle(f"{record.robot}: {record.ticks} ticks of {record.dt * 1e3:g} ms")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=100)
     plt.close(fig)

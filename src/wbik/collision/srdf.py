@@ -38,6 +38,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import WbikError
+from ..files import write_text
 from ..robot import Robot, load_robot
 from .pairs import _shared_copy, adjacent, collision_geometry, geometry_links
 
@@ -139,7 +140,7 @@ class SrdfReport:
         return "\n".join(lines) + "\n"
 
     def write(self, path: str | Path) -> None:
-        Path(path).write_text(self.to_xml())
+        write_text(path, self.to_xml())  # whole or not at all
         self.path = str(path)
 
 

@@ -9,6 +9,7 @@ import numpy as np
 import pinocchio as pin
 from meshcat.animation import Animation
 
+from ..files import write_text
 from ..robot import Robot
 from . import balance as _balance
 from . import scene
@@ -199,5 +200,5 @@ def record_html(robot: Robot, qs: Sequence[np.ndarray], dt: float, path: str | P
                                  play=play, repetitions=1)
         html = viewer.static_html()
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(html, encoding="utf-8")
+    write_text(path, html)  # whole or not at all
     return path
