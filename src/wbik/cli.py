@@ -41,7 +41,7 @@ def main():
     """Whole-body inverse kinematics: run YAML task stacks on real robots.
 
     Exit codes: 0 success, 2 user error (bad config, unknown name), 3 IK not converged
-    (wbik ik), 1 internal error. YAML reference: docs/config.md.
+    (wbik ik), 130 interrupted, 1 internal error. YAML reference: docs/config.md.
     """
 
 
