@@ -104,10 +104,10 @@ def test_solve_ik_converges_on_the_closed_form_and_says_so():
     q = robot.random_configuration(np.random.default_rng(1))
     pin.framesForwardKinematics(model, data, q)
     T = data.oMf[model.getFrameId("tool0")].copy()
-    res = wbik.solve_ik(robot, {"tool0": T})
+    res = wbik.solve_ik(robot, {"tool0": T}, time_budget=0.5)
     assert res.converged and res.path == "analytic" and res.iterations == 1
     assert max(pose_error(model, data, res.q, model.getFrameId("tool0"), T)) < 1e-9
-    off = wbik.solve_ik(robot, {"tool0": T}, analytic=False)
+    off = wbik.solve_ik(robot, {"tool0": T}, analytic=False, time_budget=0.5)
     assert off.converged and off.path == "numerical"
 
 
@@ -120,7 +120,8 @@ def test_panda_sweeps_joint_7_and_falls_back_to_numerical():
     for _ in range(30):
         q = robot.random_configuration(rng)
         pin.framesForwardKinematics(model, data, q)
-        res = wbik.solve_ik(robot, {"panda_hand": data.oMf[model.getFrameId("panda_hand")]})
+        res = wbik.solve_ik(robot, {"panda_hand": data.oMf[model.getFrameId("panda_hand")]},
+                            time_budget=0.5)  # (a loaded machine must not fail the test)
         assert res.converged
         paths.append(res.path)
     assert paths.count("analytic") >= 25

@@ -152,13 +152,23 @@ class AnalyticIK:
         the limits, nearest ``reference`` (default: the solver's reference q) first."""
         T = pose if isinstance(pose, pin.SE3) else as_pose(pose)
         ref = self.reference if reference is None else np.asarray(reference, dtype=float)
-        sol = self._eaik.calculate_IK(T.homogeneous if self._base_at_origin else
-                                      self._base.actInv(T).homogeneous)
+        Q = self._raw(self.target(T))
+        return AnalyticResult(self._none) if Q is None else self._branches(Q, T, ref)
+
+    def target(self, T: pin.SE3) -> np.ndarray:
+        """The pose as eaik takes it: 4x4, from the chain's root."""
+        return T.homogeneous if self._base_at_origin else self._base.actInv(T).homogeneous
+
+    def _raw(self, target: np.ndarray) -> np.ndarray | None:
+        """eaik's exact solutions (angles in (-pi, pi]), None if there is none."""
+        sol = self._eaik.calculate_IK(target)
         Q, ls = sol.Q, sol.is_LS
         if ls.any():
             Q = Q[~ls]
-        if not len(Q):
-            return AnalyticResult(self._none)
+        return Q if len(Q) else None
+
+    def _branches(self, Q: np.ndarray, T: pin.SE3, ref: np.ndarray) -> AnalyticResult:
+        """The solutions Q shifted into the limits and sorted (see ``solve``)."""
         a_ref = self._angles(ref)
         # per joint the whole-turn shift nearest the reference ...
         S = a_ref - Q  # (in place: each numpy call on these small arrays costs ~0.5 us)
@@ -317,10 +327,15 @@ class AnalyticSweep:
         self.family = self._solvers[0].family
 
     def solve(self, pose, reference: np.ndarray | None = None) -> AnalyticResult:
-        ref = self._solvers[0].reference if reference is None else reference
-        order = np.argsort(np.abs(self.values - ref[self.q_index]))
-        for k in order:
-            result = self._solvers[k].solve(pose, ref)
-            if len(result.solutions):
-                return result
-        return AnalyticResult(self._solvers[0]._none)
+        first = self._solvers[0]
+        T = pose if isinstance(pose, pin.SE3) else as_pose(pose)
+        ref = first.reference if reference is None else np.asarray(reference, dtype=float)
+        target = first.target(T)  # (the same chain root for every locked value)
+        for k in np.argsort(np.abs(self.values - ref[self.q_index])):
+            solver = self._solvers[k]
+            Q = solver._raw(target)  # most values fail here, cheaply
+            if Q is not None:
+                result = solver._branches(Q, T, ref)
+                if len(result.solutions):
+                    return result
+        return AnalyticResult(first._none)
