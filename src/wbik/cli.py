@@ -26,7 +26,10 @@ def _user_errors(fn):
         try:
             return fn(*args, **kwargs)
         except WbikError as exc:
-            click.echo(f"wbik: error: {exc}", err=True)
+            message = str(exc)  # (each value is quoted short; this bounds the whole)
+            if len(message) > 4000:
+                message = f"{message[:4000]}... ({len(message)} characters)"
+            click.echo(f"wbik: error: {message}", err=True)
             sys.exit(2)
         except KeyboardInterrupt:  # Ctrl-C: the shell's convention, and no traceback
             click.echo("wbik: interrupted", err=True)
@@ -83,6 +86,7 @@ def run(config, summary_path, duration, dt, out_path, retime, max_acceleration, 
     outputs were written and which were left as they were."""
     from .config import load_setup
 
+    _finite_options(duration=duration, dt=dt, max_acceleration=max_acceleration, speed=speed)
     if retime and not out_path:
         raise WbikError("--retime re-times the trajectory written by --out: give --out too")
     for path, suffixes in ((out_path, (".csv", ".npz")), (plot_path, (".png",)),
@@ -149,7 +153,8 @@ def _run(setup, config, summary_path, out_path, retime, max_acceleration, plot_p
         plot(record, setup.robot, plot_path)
         written.append(plot_path)
     if summary_path:
-        write_text(summary_path, json.dumps(summary, indent=2) + "\n")
+        write_text(summary_path, json.dumps(json_safe(summary), indent=2, allow_nan=False)
+                   + "\n")
         written.append(summary_path)
     if not quiet:
         click.echo(format_summary(summary))
@@ -174,6 +179,34 @@ def _run(setup, config, summary_path, out_path, retime, max_acceleration, plot_p
         live(setup.robot, record.q, record.dt, targets=log.series(), speed=speed,
              show_collision=show_collision, wait=60.0 if interactive else 0.0,
              hold=interactive, echo=lambda m: click.echo(m, err=True), **scene_view)
+
+
+def _finite_options(**options) -> None:
+    """click's FloatRange lets inf and nan through: a WbikError naming the option (a value
+    or a tuple of them, ``nargs``)."""
+    for name, value in options.items():
+        values = value if isinstance(value, tuple) else (value,)
+        if value is not None and not all(np.isfinite(v) and abs(v) <= 1e9 for v in values):
+            raise WbikError(f"--{name.replace('_', '-')} must be finite, of magnitude at "
+                            f"most 1e9, got {' '.join(map(str, values))}")
+
+
+def json_safe(value):
+    """value with every NaN or infinite float replaced by None (JSON has no such numbers:
+    ``Infinity`` is not valid JSON); numpy scalars and arrays as plain Python."""
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return json_safe(value.tolist())
+    if isinstance(value, (float, np.floating)):
+        return float(value) if np.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value
 
 
 class _progress:
@@ -285,6 +318,7 @@ def frames(robot, collisions, safety_distance, mobile_base):
     """List ROBOT's frames, joints with their limits, and postures."""
     from .robot import load_robot
 
+    _finite_options(safety_distance=safety_distance)
     if safety_distance is not None and not collisions:
         raise WbikError("--safety-distance applies to --collisions: give --collisions too")
     r = load_robot(robot, mobile_base=mobile_base or None)
@@ -302,7 +336,11 @@ def frames(robot, collisions, safety_distance, mobile_base):
         vel = r.velocity_limit[m.idx_vs[j]:m.idx_vs[j] + m.nvs[j]]
         vel = " ".join(f"{v:g}" for v in vel) if len(set(vel)) > 1 else f"{vel[0]:g}"
         click.echo(f"  {m.names[j]:<32} {m.joints[j].shortname():<22} {rng:<20} {vel}")
-    click.echo("frames:" + "".join(f"\n  {f}" for f in r.frame_names))
+    click.echo("frames:" + "".join(
+        f"\n  {f}" + (f"  ({' and '.join(r.shared_frame_names[f])} frames share this name: "
+                      f"it means the {r.shared_frame_names[f][0]} frame)"
+                      if f in r.shared_frame_names else "")
+        for f in dict.fromkeys(r.frame_names)))
     if r.frames:
         click.echo("roles: " + ", ".join(f"{k} = {v}" for k, v in r.frames.items()))
     click.echo("postures: " + ", ".join(r.postures) + f" (default: {r.default_posture})")
@@ -361,6 +399,8 @@ def srdf(robot, samples, out_path, seed, jobs, exact_meshes):
 
     if samples < 1:
         raise WbikError(f"--samples must be at least 1, got {samples}")
+    if seed < 0:
+        raise WbikError(f"--seed must be >= 0, got {seed}")
     if jobs is not None and jobs < 1:
         raise WbikError(f"--jobs must be at least 1, got {jobs}")
     check_writable(out_path, "--out")
@@ -406,6 +446,12 @@ def ik(robot, frame, position, quat_wxyz, locked, time_budget, seed, self_collis
     from .ik import solve_ik
     from .robot import load_robot
 
+    _finite_options(position=position, quat_wxyz=quat_wxyz or None, time_budget=time_budget,
+                    safety_distance=safety_distance)
+    if quat_wxyz and np.linalg.norm(quat_wxyz) < 1e-9:
+        raise WbikError(f"--quat-wxyz must not be all zero, got {' '.join(map(str, quat_wxyz))}")
+    if seed < 0:
+        raise WbikError(f"--seed must be >= 0, got {seed}")
     r = load_robot(robot, locked_joints=list(locked) or None)
     goal = (np.array(position), np.array(quat_wxyz)) if quat_wxyz else np.array(position)
     if every:
@@ -421,11 +467,12 @@ def ik(robot, frame, position, quat_wxyz, locked, time_budget, seed, self_collis
                       collisions=scene)
     joints = result.joint_values(r)
     if as_json:
-        click.echo(json.dumps({"robot": r.name, "frame": frame, "status": result.status,
-                               "residuals": result.residuals, "iterations": result.iterations,
-                               "restarts": result.restarts, "time_ms": result.time * 1e3,
-                               "min_distance": result.min_distance,
-                               "joints": joints, "q": result.q.tolist()}, indent=2))
+        click.echo(json.dumps(json_safe({
+            "robot": r.name, "frame": frame, "status": result.status, "path": result.path,
+            "residuals": result.residuals, "iterations": result.iterations,
+            "restarts": result.restarts, "time_ms": result.time * 1e3,
+            "min_distance": result.min_distance, "joints": joints, "q": result.q.tolist()}),
+            indent=2, allow_nan=False))
     else:
         for name, values in joints.items():
             click.echo(f"{name:<32} " + " ".join(f"{v:+.6f}" for v in values))

@@ -3,16 +3,18 @@
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 import pinocchio as pin
 
-from .errors import WbikError
+from .errors import WbikError, array, number, shorten
 from .robot import Robot
 
 LOCAL = pin.ReferenceFrame.LOCAL
 WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _PASSES = itertools.count(1)  # numbers every kinematics pass of every Configuration
+_FLOAT = np.dtype(float)
 
 
 class Configuration:
@@ -26,8 +28,12 @@ class Configuration:
                  frames: list[int] | None = None):
         """``frames``: when given, only these frame placements are kept up to date (enough
         for solvers that know which frames their tasks read; saves time on big models)."""
+        if not isinstance(robot, Robot):
+            raise WbikError(f"a Configuration needs a wbik.Robot (wbik.load_robot), got "
+                            f"{shorten(robot)}")
         self.robot = robot
         self.model = robot.model
+        self._nv = (robot.model.nv,)  # the shape of a step
         self.data = robot.model.createData()
         self.oMf = self.data.oMf  # the frame placements (a view kept: each lookup costs)
         self._frames = None if frames is None else sorted(set(frames))
@@ -39,7 +45,10 @@ class Configuration:
         self.update()
 
     def _checked(self, q) -> np.ndarray:
-        q = np.array(q, dtype=float).reshape(-1)
+        try:
+            q = np.array(q, dtype=float).reshape(-1)
+        except (TypeError, ValueError, OverflowError):
+            raise WbikError(f"q must be {self.model.nq} numbers, got {shorten(q)}") from None
         if q.shape != (self.model.nq,):
             raise WbikError(f"q has {q.size} values, robot {self.robot.name!r} has nq = "
                             f"{self.model.nq}")
@@ -97,9 +106,21 @@ class Configuration:
         """q <- q (+) v dt on the configuration manifold (quaternions stay unit), then update.
 
         A limited joint never ends further outside its range than it was: this removes the
-        last rounding ulp of a step that stops exactly on a limit.
+        last rounding ulp of a step that stops exactly on a limit. A step that is not nv
+        finite numbers, or one that would carry q to infinity, is a WbikError (q unchanged).
         """
-        q_new = pin.integrate(self.model, self.q, v if dt == 1.0 else np.asarray(v) * dt)
+        if type(dt) is not float or dt != 1.0:
+            dt = number(dt, "integrate's dt")
+        if not (isinstance(v, np.ndarray) and v.dtype is _FLOAT and v.shape == self._nv):
+            v = array(v, "the step v", (self.model.nv,))
+        if dt != 1.0:
+            with np.errstate(over="ignore"):  # (an overflow is refused just below)
+                v = v * dt
+        q_new = pin.integrate(self.model, self.q, v)
+        if not math.isfinite(q_new.dot(q_new)):  # (NaN, inf or past 1e154: a dot is cheapest)
+            if not np.all(np.isfinite(v)):
+                raise WbikError(f"the step v must be finite, got {shorten(v)}")
+            raise WbikError(f"the step v would carry q to infinity: {shorten(v)}")
         if self._limited is not None:
             old, new = self.q[self._limited], q_new[self._limited]
             new = np.maximum(new, np.minimum(self.robot.lower, old), out=new)

@@ -63,6 +63,8 @@ def make_targets(robot: Robot, targets) -> list[Task]:
     if isinstance(targets, Task):
         return [targets]
     if isinstance(targets, dict):
+        if not targets:
+            raise WbikError("IK targets are empty: give at least one {frame: pose or position}")
         tasks = []
         for frame, goal in targets.items():
             if isinstance(goal, (pin.SE3, tuple)) or np.shape(goal) == (4, 4):
@@ -163,6 +165,12 @@ NEAR_GOAL, NEAR_STEPS, NEAR_RATIO = 1000, 10, 0.5
 # distance (the rows are linear, the distance is not: the full gap would overshoot).
 COLLISION_STEP_FRACTION = 0.5
 COLLISION_TOLERANCE = 1e-4  # m: a solution this far inside the safety distance is rejected
+# Each start runs at least this many iterations before the clock may stop it (it converges,
+# stalls or fails earlier still): a machine busy elsewhere, or the first call's set-up in a
+# new process, cannot end a solve after one iteration. The budget is exceeded by that many
+# iterations at most (~0.3 ms on an arm).
+MIN_ITERATIONS = 10
+TURN = 2.0 * np.pi
 
 
 def _stalled(history, steps, ratio) -> bool:
@@ -176,13 +184,17 @@ class IKSolver:
     """Converged IK for a fixed set of target tasks; set their targets, then ``solve``.
 
     Everything is allocated once, so solving many targets costs only the iterations.
-    Restarts draw from one random stream seeded at construction.
+    Restarts draw from one random stream seeded at construction. Each start runs at least
+    ``min_iterations`` iterations before the time budget may end it; ``warm_up()`` takes a
+    new process's first-call costs out of the first solve's budget. Every task, contact and
+    the collision scene must be built on ``robot`` (or on one loaded alike).
     """
 
     def __init__(self, robot: Robot, tasks: list[Task], *, position_tolerance: float = 1e-6,
                  orientation_tolerance: float = 1e-5, tolerance: float = 1e-6,
                  time_budget: float = 0.005, max_restarts: int | None = None, seed: int = 0,
-                 limits: bool = True, collisions=None, contacts=(), analytic: bool = True):
+                 limits: bool = True, collisions=None, contacts=(), analytic: bool = True,
+                 min_iterations: int = MIN_ITERATIONS):
         check_unique_names(tasks)
         for t in tasks:
             if t.selection is not None:
@@ -191,8 +203,16 @@ class IKSolver:
             raise WbikError("IK tolerances must be > 0")
         if not time_budget > 0:
             raise WbikError(f"time_budget must be > 0 s, got {time_budget}")
+        if isinstance(min_iterations, bool) or not isinstance(min_iterations, (int, np.integer)) \
+                or min_iterations < 1:
+            raise WbikError(f"min_iterations must be an integer >= 1, got {min_iterations!r}")
+        # every target, contact and the scene on this robot: another robot's frame ids would
+        # read other frames here
+        robot.check_built_on([*tasks, *contacts, *([collisions] if collisions is not None
+                                                   else [])], " (the robot IK solves for)")
         self.robot, self.tasks = robot, list(tasks)
         self.time_budget, self.max_restarts = time_budget, max_restarts
+        self.min_iterations = int(min_iterations)
         self.rng = np.random.default_rng(seed)
         self.contacts = list(contacts)
         self.conf = Configuration(robot, frames=[f for t in tasks for f in t.frame_ids]
@@ -220,7 +240,9 @@ class IKSolver:
         if not limits:
             turn = np.zeros(len(qi), dtype=bool)
             qi, vi = qi[:0], vi[:0]
-        self._wrap_q, self._wrap_lower = as_index(qi[turn]), robot.lower[turn]
+        self._wrap_q = as_index(qi[turn])
+        self._wrap_lower, self._wrap_upper = robot.lower[turn], robot.upper[turn]
+        self._q_ref = robot.q0  # the start of the current solve: full turns wrap near it
         self._box_q, self._box_v = as_index(qi[~turn]), as_index(vi[~turn])
         self._box_lower, self._box_upper = robot.lower[~turn], robot.upper[~turn]
         self._has_box, self._has_wrap = bool(np.sum(~turn)), bool(np.sum(turn))
@@ -307,13 +329,18 @@ class IKSolver:
         return d >= self.scene.safety_distance - COLLISION_TOLERANCE, d
 
     def _finish(self, q):
-        """The returned q: full-turn joints wrapped into their range (the same pose), and the
-        round-off of the box steps (~1e-10) clipped, so q is inside the limits exactly.
-        During the iterations neither matters: FK is periodic and the box QP sees q."""
+        """The returned q: each full-turn joint at its whole-turn representative nearest the
+        start (the same pose; inside the range, which spans a turn or more: the nearest
+        inside it when the nearest overall is not), and the round-off of the box steps
+        (~1e-10) clipped, so q is inside the limits exactly. During the iterations neither
+        matters: FK is periodic and the box QP sees q."""
         q = q.copy()
         if self._has_wrap:
-            q[self._wrap_q] = self._wrap_lower + np.mod(q[self._wrap_q] - self._wrap_lower,
-                                                        2 * np.pi)
+            ref, lo, hi = self._q_ref[self._wrap_q], self._wrap_lower, self._wrap_upper
+            w = ref + np.remainder(q[self._wrap_q] - ref + np.pi, TURN) - np.pi
+            w -= TURN * np.maximum(np.ceil((w - hi) / TURN), 0.0)
+            w += TURN * np.maximum(np.ceil((lo - w) / TURN), 0.0)
+            q[self._wrap_q] = np.minimum(np.maximum(w, lo), hi)
         if self._has_box:
             q[self._box_q] = np.minimum(np.maximum(q[self._box_q], self._box_lower),
                                         self._box_upper)
@@ -341,6 +368,7 @@ class IKSolver:
         robot, conf = self.robot, self.conf
         model, vector_space, integrate = robot.model, self._vector_space, pin.integrate
         q_start = robot.q0 if q_init is None else conf._checked(q_init)
+        self._q_ref = q_start
         current, trial = self._buffers
         clock = time.perf_counter
         t0 = clock()
@@ -367,11 +395,14 @@ class IKSolver:
             seeds = [(q, "analytic") for q in exact]
         seeds.append((q_start, "numerical"))
         q, kind = seeds.pop(0)
+        min_iterations = self.min_iterations
         while True:
             current.evaluate(conf, q)
             mu, history = MU_START, [current.cost]
+            start_iterations = 0
             while True:
                 iterations += 1
+                start_iterations += 1
                 if current.cost < best_cost:
                     best_q, best_cost = q, current.cost
                 if current.squared <= self._cost_tol:
@@ -384,7 +415,7 @@ class IKSolver:
                             return IKResult(q_done, True, residuals, iterations, restarts,
                                             clock() - t0, d, path)
                         break  # on target but in collision: a new start
-                if clock() > deadline:
+                if start_iterations >= min_iterations and clock() > deadline:
                     break
                 dq = self._step(q, current, mu + RESIDUAL_DAMPING * current.cost)
                 if dq is None:
@@ -425,8 +456,23 @@ class IKSolver:
         return IKResult(best_q, False, residuals, iterations, restarts, clock() - t0,
                         self._clear(best_q)[1])
 
+    def warm_up(self, q_init: np.ndarray | None = None) -> None:
+        """Run the solver's paths once, untimed and without drawing restarts: a new process
+        pays its first calls' costs (imports, caches, the QP solver's and the closed form's
+        set-up) here, not in the next ``solve``'s time budget. The targets are untouched."""
+        saved = (self.time_budget, self.max_restarts, self.min_iterations,
+                 self.rng.bit_generator.state)
+        self.time_budget, self.max_restarts = 1e-9, 0
+        self.min_iterations = max(self.min_iterations, 3)  # a step and its trial, at least
+        try:
+            self.solve(q_init)
+        finally:
+            self.time_budget, self.max_restarts, self.min_iterations = saved[:3]
+            self.rng.bit_generator.state = saved[3]
 
-def solve_ik(robot: Robot, targets, q_init: np.ndarray | None = None, **options) -> IKResult:
+
+def solve_ik(robot: Robot, targets, q_init: np.ndarray | None = None, *,
+             warm_up: bool = True, **options) -> IKResult:
     """Solve for q achieving every target: a Task, a list of Tasks, or {frame: pose or
     position} (world frame; a pose is an SE3, a 4x4 matrix or (position, quat_wxyz)).
 
@@ -436,7 +482,14 @@ def solve_ik(robot: Robot, targets, q_init: np.ndarray | None = None, **options)
     units, 1e-6), time_budget (s, 0.005), max_restarts (None: until the budget), seed,
     limits (True), collisions (a CollisionScene: no pair may end closer than its safety
     distance; default None), contacts (a list of Contact: each held at its pose at q_init,
-    or its first phase's pose). Never raises for an unreachable target: the result says
-    "not converged" and carries the best residual found.
+    or its first phase's pose), min_iterations (each start's, before the clock may stop it;
+    MIN_ITERATIONS). ``warm_up`` (default True): a one-off solve first runs the solver once
+    untimed (``IKSolver.warm_up``), so a new process's first-call costs do not eat the
+    budget. Full-turn joints (a range of 2 pi or more) come back at the representative
+    nearest q_init. Never raises for an unreachable target: the result says "not converged"
+    and carries the best residual found.
     """
-    return IKSolver(robot, make_targets(robot, targets), **options).solve(q_init)
+    solver = IKSolver(robot, make_targets(robot, targets), **options)
+    if warm_up:
+        solver.warm_up(q_init)
+    return solver.solve(q_init)

@@ -9,6 +9,7 @@ locked at a posture (Pinocchio's reduced model) to work on a sub-chain.
 from __future__ import annotations
 
 import fnmatch
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -17,11 +18,19 @@ import numpy as np
 import pinocchio as pin
 import yaml
 
-from .errors import UnknownNameError, WbikError
+from .errors import UnknownNameError, WbikError, shorten
 from .resources import data_dir
 
+_PLAIN_NAME = re.compile(r"[A-Za-z0-9_.+-]+")  # registry and example-robot-data names
 # Values at or beyond this are "no limit" (URDFs and example-robot-data use 1e308 or inf).
 _NO_LIMIT = 1e30
+# Where several frames share a name, the one a name lookup means: the body frame first.
+_FRAME_PREFERENCE = {pin.FrameType.BODY: 0, pin.FrameType.FIXED_JOINT: 1,
+                     pin.FrameType.JOINT: 2, pin.FrameType.OP_FRAME: 3,
+                     pin.FrameType.SENSOR: 4}
+# (name, index) attribute pairs of the frames a task or constraint reads
+_FRAME_ATTRIBUTES = (("frame", "frame_id"), ("reference", "reference_id"),
+                     ("other", "other_id"))
 # The planar root joint that ``mobile_base`` prepends, and its default velocity limits
 # (vx, vy in m/s, wz in rad/s; in the base's own axes).
 MOBILE_BASE = "mobile_base"
@@ -69,6 +78,12 @@ class Robot:
 
     def __post_init__(self):
         m = self.model
+        if m.nv == 0:  # (nothing to solve for, and Pinocchio's kinematics crash on nv = 0)
+            raise WbikError(f"robot {self.name!r} has no degree of freedom: every joint is "
+                            "fixed or locked, so there is nothing to move")
+        if self.floating_base and not _free_flyer_root(m):
+            raise WbikError(f"robot {self.name!r}: floating_base needs a free-flyer root "
+                            f"joint, its first joint is {m.joints[1].shortname()}")
         lim_v, lim_q, turn_q = [], [], []
         for j in range(1, m.njoints):
             if m.nqs[j] == 2 and m.nvs[j] == 1:  # continuous: (cos, sin)
@@ -80,8 +95,24 @@ class Robot:
                     lim_q.append(m.idx_qs[j])
         vel = np.array(m.velocityLimit, dtype=float)
         vel[(vel <= 0) | (vel >= _NO_LIMIT)] = np.inf  # 0 in a URDF means "not given"
-        if self.floating_base:
+        if self.floating_base:  # the free flyer's (joint 1, velocities 0 to 5)
             vel[:6] = np.inf
+        # Frame names: a joint frame and a body frame may share one (a link named like its
+        # joint); the name then means the body frame (see ``shared_frame_names``).
+        index, shared = {}, {}
+        for i, f in enumerate(m.frames):
+            if f.name in index:
+                shared.setdefault(f.name, [m.frames[index[f.name]].type]).append(f.type)
+                if _FRAME_PREFERENCE.get(f.type, 9) >= \
+                        _FRAME_PREFERENCE.get(m.frames[index[f.name]].type, 9):
+                    continue
+            index[f.name] = i
+        object.__setattr__(self, "_frame_index", index)
+        # name -> the kinds of frame that share it, the one it means first ("body", ...)
+        object.__setattr__(self, "shared_frame_names", {
+            name: [_frame_kind(t) for t in sorted(types, key=lambda t: (
+                t != m.frames[index[name]].type, _FRAME_PREFERENCE.get(t, 9)))]
+            for name, types in shared.items()})
         object.__setattr__(self, "limited_v", np.array(lim_v, dtype=int))
         object.__setattr__(self, "limited_q", np.array(lim_q, dtype=int))
         object.__setattr__(self, "continuous_q", np.array(turn_q, dtype=int))  # cos indices
@@ -118,12 +149,59 @@ class Robot:
         return [f.name for f in self.model.frames]
 
     def frame_id(self, name: str) -> int:
-        """Index of a frame given by its name or by a registry role such as ``end_effector``."""
+        """Index of a frame given by its name or by a registry role such as ``end_effector``.
+
+        Where several frames share the name (a joint and a body frame, say: a link named like
+        its joint), the body frame's (``shared_frame_names`` lists such names)."""
         name = self.frames.get(name, name)
-        if not self.model.existFrame(name):
+        fid = self._frame_index.get(name) if isinstance(name, str) else None
+        if fid is None:
             raise UnknownNameError("frame", name, [*self.frame_names, *self.frames],
                                    f" of robot {self.name!r}")
-        return self.model.getFrameId(name)
+        return fid
+
+    def same_model(self, other: Robot) -> bool:
+        """Whether ``other`` is this robot or one loaded alike (the same joints and frames):
+        tasks and constraints built on one work on the other's configurations."""
+        if other is self or other.model is self.model:
+            return True
+        a, b = self.model, other.model
+        return (a.nq == b.nq and a.nv == b.nv and list(a.names) == list(b.names)
+                and self.frame_names == other.frame_names)
+
+    def check_built_on(self, items, what: str = "") -> None:
+        """A WbikError unless every task or constraint in ``items`` was built on this robot
+        (or on one loaded alike): a task built on another robot would read another frame."""
+        for item in items:
+            label = f"{type(item).__name__} {getattr(item, 'name', '')!r}".replace(" ''", "")
+            for owner in (getattr(item, "robot", None),
+                          getattr(getattr(item, "scene", None), "robot", None),
+                          *(getattr(c, "robot", None) for c in getattr(item, "contacts", ()))):
+                if isinstance(owner, Robot) and not self.same_model(owner):
+                    raise WbikError(f"{label} was built on robot {owner.name!r} (nq "
+                                    f"{owner.nq}, nv {owner.nv}), not on {self.name!r} (nq "
+                                    f"{self.nq}, nv {self.nv}){what}: build it on the robot "
+                                    "it is solved with")
+            model = getattr(item, "model", None)
+            if isinstance(model, pin.Model) and model is not self.model and not (
+                    model.nq == self.nq and model.nv == self.nv
+                    and list(model.names) == list(self.model.names)):
+                raise WbikError(f"{label} was built on another robot (nq {model.nq}, nv "
+                                f"{model.nv}) than {self.name!r} (nq {self.nq}, nv "
+                                f"{self.nv}){what}: build it on the robot it is solved with")
+            for key, key_id in _FRAME_ATTRIBUTES:
+                frame, held = getattr(item, key, None), getattr(item, key_id, None)
+                if not isinstance(frame, str) or held is None:
+                    continue
+                name = self.frames.get(frame, frame)
+                fid = self._frame_index.get(name)
+                if fid != held:
+                    here = (f"is frame {held} there but frame {fid} of {self.name!r}"
+                            if fid is not None else
+                            f"(frame {held} there) is not a frame of {self.name!r}")
+                    raise WbikError(f"{label} was built on another robot than {self.name!r}"
+                                    f"{what}: its {key} {frame!r} {here}; build it on the robot "
+                                    "it is solved with")
 
     def joint_id(self, name: str) -> int:
         if not self.model.existJointName(name):
@@ -219,6 +297,10 @@ def load_robot(spec: str | dict | Path, **overrides: Any) -> Robot:
     name = spec.get("name")
     entry: dict[str, Any] = {}
     if name is not None:
+        if not isinstance(name, str) or not _PLAIN_NAME.fullmatch(name) or ".." in name:
+            # a name is looked up as robots/<name>.yaml: a path would read any YAML file
+            raise WbikError(f"robot name {shorten(name)} is not a plain name (letters, digits "
+                            "and _ - . +; a URDF is given by a path ending in .urdf)")
         path = data_dir("robots") / f"{name}.yaml"
         if path.is_file():
             entry = yaml.safe_load(path.read_text()) or {}
@@ -256,9 +338,14 @@ def load_robot(spec: str | dict | Path, **overrides: Any) -> Robot:
         postures[pname] = _set_by_name(model, base, joints or {}, name)
     default = entry.get("default_posture", next(iter(postures)))
 
+    if model.nv == 0:
+        raise WbikError(f"robot {name!r} ({source}) has no movable joint (only fixed ones, or "
+                        "none): there is nothing to solve for")
     if locked:
         model, visual, collision, postures = _lock_joints(
             model, visual, collision, postures, postures[default], locked, name)
+        # locking root_joint fixes the base where the default posture puts it
+        floating = floating and _free_flyer_root(model)
     frames = dict(entry.get("frames") or {})
     mobile = mobile is not None and model.existJointName(MOBILE_BASE)  # not locked
     robot = Robot(name, model, visual, collision, postures, default, frames, floating, source,
@@ -270,6 +357,16 @@ def load_robot(spec: str | dict | Path, **overrides: Any) -> Robot:
 
         check_patterns(robot)
     return robot
+
+
+def _frame_kind(frame_type) -> str:
+    """"body", "joint", "fixed joint", "op frame" or "sensor"."""
+    return frame_type.name.lower().replace("_", " ")
+
+
+def _free_flyer_root(model: pin.Model) -> bool:
+    """Whether the model's first joint is a free flyer (a floating base)."""
+    return model.njoints > 1 and model.joints[1].shortname() == "JointModelFreeFlyer"
 
 
 def _contact_points(entry: dict, frames: dict, model: pin.Model, robot: str) -> dict:
@@ -376,8 +473,23 @@ def _from_example_robot_data(name: str, srdf_override: str | None = None):
 
     if name not in ROBOTS:
         raise UnknownNameError("example-robot-data robot", name, ROBOTS)
-    robot_loader = loader(name)
+    sdf = getattr(ROBOTS[name], "sdf_filename", "")
+    if sdf and not getattr(pin, "WITH_SDFORMAT", False):
+        # (example-robot-data's own message asks for "pinocchio >= 3.0.0", whatever the
+        # version: it means a Pinocchio built with SDFormat)
+        raise WbikError(f"example-robot-data robot {name!r} is an SDF model ({sdf}), and this "
+                        f"Pinocchio ({pin.__version__}) is built without SDF support "
+                        "(pinocchio.WITH_SDFORMAT is false): it cannot be loaded")
+    try:
+        robot_loader = loader(name)
+    except (ImportError, AttributeError, OSError, RuntimeError, ValueError) as exc:
+        raise WbikError(f"example-robot-data cannot load robot {name!r}: "
+                        f"{type(exc).__name__}: {exc}") from exc
     wrapper = robot_loader.robot
+    if len(getattr(wrapper, "constraint_models", None) or ()):
+        raise WbikError(f"example-robot-data robot {name!r} has closed kinematic loops "
+                        f"({len(wrapper.constraint_models)} loop constraints): wbik solves "
+                        "kinematic trees only, and would pull the loops apart")
     model = wrapper.model
     # the loader already removed its SRDF's disabled pairs from the collision model
     srdf = getattr(robot_loader, "srdf_path", None)
@@ -385,7 +497,7 @@ def _from_example_robot_data(name: str, srdf_override: str | None = None):
     if srdf_override:
         srdf = _srdf_path(srdf_override)
         _apply_srdf(model, wrapper.collision_model, srdf)
-    floating = model.njoints > 1 and model.joints[1].shortname() == "JointModelFreeFlyer"
+    floating = _free_flyer_root(model)
     postures = {"default": np.array(wrapper.q0, dtype=float)}
     postures.update(_reference_postures(model))
     postures["neutral"] = pin.neutral(model)
@@ -473,6 +585,9 @@ def _lock_joints(model, visual, collision, postures, q_ref, locked, robot):
                                    f" of robot {robot!r} (locked_joints)")
         ids += [model.getJointId(j) for j in matches if model.getJointId(j) not in ids]
     geoms = [g for g in (visual, collision) if g is not None]
+    if all(j in ids for j in range(1, model.njoints)):
+        raise WbikError(f"robot {robot!r}: locked_joints {list(locked)} lock every joint, so "
+                        "no degree of freedom is left to solve for; leave at least one free")
     reduced, reduced_geoms = pin.buildReducedModel(model, geoms, ids, q_ref)
     it = iter(reduced_geoms)
     visual = next(it) if visual is not None else None

@@ -22,7 +22,7 @@ import numpy as np
 
 from .configuration import Configuration
 from .constraints.contact import Contact, StepEndCheck
-from .errors import UnknownNameError, WbikError
+from .errors import UnknownNameError, WbikError, number
 from .qp import INF, QP, ConstraintRows
 from .tasks.base import Task, check_unique_names
 
@@ -33,8 +33,7 @@ class Stack:
     def __init__(self, nv: int, tasks: list[Task], constraints: list = (),
                  regularization: float = 1e-9):
         check_unique_names(tasks)
-        if not regularization >= 0:
-            raise WbikError(f"regularization must be >= 0, got {regularization}")
+        regularization = number(regularization, "regularization", low=0.0)
         self.nv = nv
         self.tasks = list(tasks)
         self.constraints = list(constraints)
@@ -54,9 +53,15 @@ class Stack:
         self._step_end = StepEndCheck(contacts) if contacts else None
         self._rate_lb, self._rate_ub = np.zeros(nv), np.zeros(nv)
         self.regularization = regularization
+        self._robot = None  # the robot whose configurations were checked against the stack
 
         dense = [t for t in self.tasks if t.selection is None]
         diagonal = [t for t in self.tasks if t.selection is not None]
+        for t in diagonal:  # (a task built on a robot with more joints)
+            if len(t.selection) and not 0 <= np.min(t.selection) <= np.max(t.selection) < nv:
+                raise WbikError(f"task {t.name!r} selects velocity coordinates up to "
+                                f"{int(np.max(t.selection))}, the stack has nv = {nv}: build "
+                                "the stack and its tasks on one robot")
         rows, start = {}, 0
         for t in dense:
             rows[t.name] = slice(start, start + t.dim)
@@ -186,8 +191,20 @@ class Stack:
             dq = self._step_end.project(conf, dq, lb, ub)
         return dq, fraction
 
+    def check_robot(self, robot) -> None:
+        """A WbikError unless the tasks and constraints were built on ``robot`` (or on one
+        loaded alike) and the stack has its nv: a task built on another robot would read
+        another frame of this one. ``build`` checks each new robot it sees."""
+        if robot.nv != self.nv:
+            raise WbikError(f"the stack has nv = {self.nv}, robot {robot.name!r} has nv = "
+                            f"{robot.nv}: build the stack on the robot it is solved with")
+        robot.check_built_on([*self.tasks, *self.constraints], " (the configuration's robot)")
+        self._robot = robot
+
     def build(self, conf: Configuration, dt: float) -> QP:
         """Evaluate all tasks and constraints at conf (already updated) into the QP."""
+        if conf.robot is not self._robot:
+            self.check_robot(conf.robot)
         qp, self._dt = self.qp, dt
         for task, J, e in self._dense:  # raw residuals and Jacobians, written in place ...
             task.compute(conf, e, J)

@@ -13,7 +13,7 @@ from ..collision.scene import CollisionScene
 from ..configuration import Configuration
 from ..constraints import (CollisionAvoidance, ConfigurationLimit, Contact, Phase,
                            SupportPolygon, VelocityLimit)
-from ..errors import UnknownNameError, WbikError
+from ..errors import ConfigError, UnknownNameError, WbikError, number
 from ..motion import Curve, OnlineMotion, PoseSpace, Segment, TaskMotion, VectorSpace, Waypoints
 from ..motion.joint import plan_joint_motion
 from ..motion.spaces import JointSpace
@@ -26,7 +26,7 @@ from ..tasks import (AlignmentTask, CollisionTask, ComTask, DampingTask, Distanc
                      RelativePositionTask, RelativeVectorTask, Task, VectorTask)
 from ..tasks.frame import as_rotation
 from .load import Source, read_config
-from .schema import PhaseSpec, StackConfig, Target
+from .schema import PhaseSpec, StackConfig, Target, clock_problem
 
 
 @dataclass
@@ -61,11 +61,23 @@ def load_setup(path: str | Path, duration: float | None = None,
                dt: float | None = None) -> Setup:
     """Read, validate and build a task-stack file; overrides replace the file's values."""
     cfg, src = read_config(path)
-    if duration is not None:
-        cfg.duration = duration
-    if dt is not None:
-        cfg.dt = dt
+    for name, value in (("duration", duration), ("dt", dt)):
+        if value is not None:  # (the schema's rules: a number > 0, finite, at least 1 us)
+            value = _checked(src, f"--{name}", value, low=1e-6)
+            setattr(cfg, name, value)
+    problem = clock_problem(cfg.duration, cfg.dt)
+    if problem:
+        given = " and ".join(f"--{n}" for n, v in (("duration", duration), ("dt", dt))
+                             if v is not None)
+        raise ConfigError(f"{src.path}: {given}: {problem}")
     return build_setup(cfg, src)
+
+
+def _checked(src: Source, what: str, value, low: float) -> float:
+    try:
+        return number(value, what, low=low)
+    except WbikError as exc:
+        raise ConfigError(f"{src.path}: {exc}") from None
 
 
 def build_setup(cfg: StackConfig, src: Source) -> Setup:

@@ -7,17 +7,108 @@ silently).
 from __future__ import annotations
 
 import math
+import re
 from typing import Annotated, Literal, Union
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, PositiveFloat
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, StrictBool
 from pydantic_core import PydanticCustomError
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
-NonNegative = Annotated[float, Field(allow_inf_nan=False, ge=0.0)]
+from ..errors import LARGEST, SMALLEST, shorten
+
+# Numbers: a YAML int or float, not a boolean (``dt: true`` is not a 1 s tick) nor a quoted
+# string, finite, not subnormal, of magnitude at most LARGEST; then each key's own range.
+OWN_ERRORS = ("number_type", "number_range", "robot_name", "too_small", "clock")
+
+
+def _number(value):
+    if isinstance(value, bool):
+        raise PydanticCustomError("number_type", "expected a number, got the boolean {value}",
+                                  {"value": str(value).lower()})
+    if isinstance(value, str):
+        raise PydanticCustomError(
+            "number_type", "input should be a valid number, not the string {value} (write "
+            "numbers without quotes)", {"value": shorten(value)})
+    if isinstance(value, float) and not math.isfinite(value):
+        raise PydanticCustomError("finite_number", "Input should be a finite number")
+    if isinstance(value, int) and abs(value) > LARGEST or isinstance(value, float) and (
+            abs(value) > LARGEST or 0 < abs(value) < SMALLEST):
+        if abs(value) > LARGEST:
+            raise PydanticCustomError("number_range", "expected a number of magnitude at most "
+                                      "{largest}, got {value}",
+                                      {"largest": f"{LARGEST:g}", "value": shorten(value)})
+        raise PydanticCustomError("number_range", "got {value}, a subnormal number (below "
+                                  "{smallest} in magnitude: too small to hold full "
+                                  "precision); write 0 or a normal number",
+                                  {"smallest": f"{SMALLEST:.3g}", "value": shorten(value)})
+    return value
+
+
+def _integer(value):
+    if isinstance(value, bool):
+        raise PydanticCustomError("number_type", "expected an integer, got the boolean {value}",
+                                  {"value": str(value).lower()})
+    if isinstance(value, str):
+        raise PydanticCustomError("number_type", "input should be a valid integer, not the "
+                                  "string {value}", {"value": shorten(value)})
+    return value
+
+
+def _at_least(low: float, unit: str):
+    """A positive quantity that must also be at least ``low`` (a time: 1 us)."""
+    def check(value: float) -> float:
+        if value < low:
+            raise PydanticCustomError("too_small", "expected at least {low} {unit}, got {value}",
+                                      {"low": f"{low:g}", "unit": unit, "value": f"{value:g}"})
+        return value
+    return AfterValidator(check)
+
+
+_NUMBER = BeforeValidator(_number)
+Finite = Annotated[float, _NUMBER, Field(allow_inf_nan=False)]
+NonNegative = Annotated[float, _NUMBER, Field(allow_inf_nan=False, ge=0.0)]
+Positive = Annotated[float, _NUMBER, Field(allow_inf_nan=False, gt=0.0)]
+# a time that must be > 0: at least a microsecond (below, rates and velocities overflow)
+Seconds = Annotated[float, _NUMBER, Field(allow_inf_nan=False, gt=0.0), _at_least(1e-6, "s")]
 Vector3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
 Quaternion = Annotated[list[Finite], Field(min_length=4, max_length=4)]
 Weight = Union[NonNegative, Annotated[list[NonNegative], Field(min_length=1)]]
-Gain = Annotated[float, Field(gt=0.0, le=1.0)]
+Gain = Annotated[float, _NUMBER, Field(allow_inf_nan=False, gt=0.0, le=1.0)]
+Priority = Annotated[int, BeforeValidator(_integer), Field(ge=0, le=1_000_000)]
+Bool = StrictBool  # true or false, not 1 or "yes" (YAML's yes/no/on/off are booleans)
+
+# A robot given by name: a registry or example-robot-data name, never a path (``../..``
+# would load any YAML file as a registry entry); a URDF is a path ending in .urdf.
+_PLAIN_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]{0,99}")
+
+
+def _robot_name(urdf_ok: bool):
+    def check(value: str) -> str:
+        if urdf_ok and value.endswith(".urdf"):
+            return value
+        if not _PLAIN_NAME.fullmatch(value) or ".." in value:
+            raise PydanticCustomError(
+                "robot_name", "{value} is not a robot name: a registry or example-robot-data "
+                "name (`wbik robots` lists them) is letters, digits and _ - . + (no '/', no "
+                "'..'); a URDF is a path ending in .urdf (or robot.urdf: PATH)",
+                {"value": shorten(value)})
+        return value
+    return AfterValidator(check)
+
+
+# The clock: at least one tick, at most MAX_TICKS (a run keeps every tick's q and errors).
+MAX_TICKS = 1_000_000
+
+
+def clock_problem(duration: float, dt: float) -> str | None:
+    """What is wrong with running ``duration`` s in ticks of ``dt`` s, or None."""
+    ticks = duration / dt
+    if ticks < 0.5:
+        return (f"duration {duration:g} s is shorter than half a tick (dt {dt:g} s): the run "
+                "would have no tick")
+    if ticks > MAX_TICKS + 0.5:
+        return (f"duration {duration:g} s in ticks of dt {dt:g} s is {ticks:.3g} ticks, more "
+                f"than {MAX_TICKS}: use a longer dt or a shorter duration")
+    return None
 
 
 class Strict(BaseModel):
@@ -29,7 +120,8 @@ def _three(positive: bool):
     def broadcast(value):
         if not isinstance(value, (int, float)) or isinstance(value, bool):
             return value
-        if not math.isfinite(value) or value < 0 or (positive and value == 0):
+        if not math.isfinite(value) or value < 0 or (positive and value == 0) or \
+                abs(value) > LARGEST:
             raise PydanticCustomError("number_out_of_range", "expected one finite number "
                                       f"{'>' if positive else '>='} 0 or three")
         return [value] * 3
@@ -41,7 +133,7 @@ def _mobile_base(value):
     return {} if value is True else None if value is False else value
 
 
-Speed = Annotated[float, Field(allow_inf_nan=False, gt=0.0)]
+Speed = Positive
 PerBaseAxis = Field(min_length=3, max_length=3)
 
 
@@ -55,11 +147,11 @@ class MobileBaseSpec(Strict):
 
 
 class RobotSpec(Strict):
-    name: str | None = None
+    name: Annotated[str, _robot_name(False)] | None = None
     urdf: str | None = None
     package_dirs: list[str] = []
     srdf: str | None = None
-    floating_base: bool = False
+    floating_base: Bool = False
     mobile_base: Annotated[MobileBaseSpec | None, BeforeValidator(_mobile_base)] = None
     locked_joints: list[str] | None = None
 
@@ -67,7 +159,7 @@ class RobotSpec(Strict):
 class Target(Strict):
     """Where a task should go. Parts left out are held at their initial value."""
 
-    relative: bool = False  # position/rotation are offsets from the initial value
+    relative: Bool = False  # position/rotation are offsets from the initial value
     position: Vector3 | None = None  # m, world axes
     quat_wxyz: Quaternion | None = None
     rotation_vector: Vector3 | None = None  # rad, axis * angle
@@ -85,7 +177,7 @@ class Waypoint(Strict):
     quat_wxyz: Quaternion | None = None
     rotation_vector: Vector3 | None = None
     rpy: Vector3 | None = None
-    duration: PositiveFloat  # s, to get here from the previous point
+    duration: Seconds  # s, to get here from the previous point
     profile: str | None = None  # default: the motion's profile
 
 
@@ -93,34 +185,34 @@ class InterpolateMotion(Strict):
     """Task-space interpolation from the initial value to the target."""
 
     type: Literal["interpolate"]
-    duration: PositiveFloat  # s
+    duration: Seconds  # s
     profile: str = "minimum_jerk"
     start: NonNegative = 0.0  # s, when to set off
-    feedforward: bool = True
+    feedforward: Bool = True
 
 
 class WaypointsMotion(Strict):
     type: Literal["waypoints"]
     waypoints: Annotated[list[Waypoint], Field(min_length=1)]
-    relative: bool = False  # waypoints are offsets from the initial value
+    relative: Bool = False  # waypoints are offsets from the initial value
     frame: str | None = None  # waypoints in this frame's axes (its pose at t = 0)
     profile: str = "minimum_jerk"
-    cyclic: bool = False  # back to the start, and again
-    feedforward: bool = True
+    cyclic: Bool = False  # back to the start, and again
+    feedforward: Bool = True
 
 
 class CurveMotion(Strict):
     type: Literal["circle", "figure_eight"]
-    radius: PositiveFloat  # m
-    period: PositiveFloat  # s per lap
+    radius: Positive  # m
+    period: Seconds  # s per lap
     normal: Vector3 = [0.0, 0.0, 1.0]  # the plane's normal, world axes
     ramp: NonNegative = 0.5  # s of smooth start from rest
-    feedforward: bool = True
+    feedforward: Bool = True
 
 
 class Goal(Strict):
     time: NonNegative  # s: when this goal is set
-    relative: bool = False
+    relative: Bool = False
     position: Vector3 | None = None
     quat_wxyz: Quaternion | None = None
     rotation_vector: Vector3 | None = None
@@ -145,7 +237,7 @@ MOTION_TYPES = ("interpolate", "waypoints", "circle", "figure_eight", "online")
 class TaskBase(Strict):
     name: str | None = None
     gain: Gain = 1.0
-    priority: Annotated[int, Field(ge=0)] = 0
+    priority: Priority = 0
     motion: MotionSpec | None = None  # how the target moves; default: it is set at once
 
 
@@ -236,7 +328,7 @@ class RelativeAlignmentTaskSpec(TaskBase):
 
 class JointLimitTaskSpec(TaskBase):
     type: Literal["joint_limits"]
-    margin: PositiveFloat = 0.1  # rad or m
+    margin: Positive = 0.1  # rad or m
     weight: Weight = 1.0
 
 
@@ -276,7 +368,7 @@ class CollisionTaskSpec(TaskBase):
     """The soft collision penetration over the pairs of the ``collisions`` block."""
 
     type: Literal["collision"]
-    margin: PositiveFloat = 0.05  # m, at most the influence distance
+    margin: Positive = 0.05  # m, at most the influence distance
     weight: Weight = 1.0
 
 
@@ -296,13 +388,13 @@ TASK_TYPES = tuple(spec.model_fields["type"].annotation.__args__[0] for spec in 
 
 
 class JointLimitsSpec(Strict):
-    enabled: bool = True
+    enabled: Bool = True
     margin: NonNegative = 0.0  # rad or m kept away from each limit
 
 
 class VelocityLimitsSpec(Strict):
-    enabled: bool = True
-    scale: PositiveFloat = 1.0  # fraction of the URDF velocity limits
+    enabled: Bool = True
+    scale: Positive = 1.0  # fraction of the URDF velocity limits
 
 
 class ConstraintsSpec(Strict):
@@ -315,13 +407,13 @@ class SolverSpec(Strict):
     backend: str = "daqp"  # daqp, proxsuite, or any qpsolvers name (weighted, hierarchical)
     regularization: NonNegative = 1e-9  # lambda ||dq||^2 in each QP
     damping: NonNegative = 1e-6  # classical: lambda of the damped pseudo-inverse
-    rank_tolerance: Annotated[float, Field(gt=0.0, lt=1.0)] = 1e-9  # hierarchical
+    rank_tolerance: Annotated[float, _NUMBER, Field(gt=0.0, lt=1.0)] = 1e-9  # hierarchical
 
 
 class JointInterpolationSpec(Strict):
     """Seeds' joint-space interpolation: IK for the targets, then a straight joint path."""
 
-    duration: PositiveFloat  # s
+    duration: Seconds  # s
     profile: str = "minimum_jerk"
 
 
@@ -330,7 +422,6 @@ class InitialSpec(Strict):
     joints: dict[str, Finite] = {}  # joint values over that posture
 
 
-Positive = Annotated[float, Field(allow_inf_nan=False, gt=0.0)]
 NamePair = Annotated[list[str], Field(min_length=2, max_length=2)]
 
 
@@ -358,12 +449,12 @@ class CollisionsSpec(Strict):
 
     model_config = ConfigDict(extra="forbid", populate_by_name=True)
 
-    self_collision: bool = Field(True, alias="self")  # watch the robot's own pairs
+    self_collision: Bool = Field(True, alias="self")  # watch the robot's own pairs
     safety_distance: NonNegative = 0.01  # m: d_s, no pair closer
     influence_distance: Positive = 0.05  # m: d_i > d_s, pairs farther are not constrained
     gain: Positive = 1.0  # m/s: closing speed allowed at d_i (velocity damper)
-    hard: bool = True  # the damper rows; false: no constraint (a `collision` task's cost)
-    exact_meshes: bool = False  # distances on the meshes instead of their convex hulls
+    hard: Bool = True  # the damper rows; false: no constraint (a `collision` task's cost)
+    exact_meshes: Bool = False  # distances on the meshes instead of their convex hulls
     include: list[NamePair] = []  # [link_a, link_b] pairs (globs) always watched
     exclude: list[NamePair] = []  # [link_a, link_b] pairs (globs) never watched
     obstacles: list[ObstacleSpec] = []
@@ -374,7 +465,7 @@ class PhaseSpec(Strict):
     frame is when the phase starts)."""
 
     start: NonNegative = 0.0  # s
-    end: PositiveFloat | None = None  # s; none: to the end of the run
+    end: Seconds | None = None  # s; none: to the end of the run
     position: Vector3 | None = None  # m, world
     quat_wxyz: Quaternion | None = None  # surface contacts
     rotation_vector: Vector3 | None = None
@@ -402,10 +493,10 @@ class SupportPolygonSpec(Strict):
 
 
 class StackConfig(Strict):
-    robot: Union[str, RobotSpec]
+    robot: Union[Annotated[str, _robot_name(True)], RobotSpec]
     initial: InitialSpec = InitialSpec()
-    dt: PositiveFloat = 0.005  # s
-    duration: PositiveFloat = 2.0  # s
+    dt: Seconds = 0.005  # s (at most MAX_TICKS ticks: see clock_problem)
+    duration: Seconds = 2.0  # s
     tasks: Annotated[list[TaskSpec], Field(min_length=1)]
     constraints: ConstraintsSpec = ConstraintsSpec()
     collisions: CollisionsSpec | None = None  # none: no collision avoidance

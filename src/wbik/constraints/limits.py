@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..configuration import Configuration
-from ..errors import WbikError
+from ..errors import WbikError, number
 from ..robot import Robot
 
 
@@ -24,8 +24,7 @@ class VelocityLimit:
     kind = "rate"
 
     def __init__(self, robot: Robot, scale: float = 1.0):
-        if not 0.0 < scale:
-            raise WbikError(f"velocity limit scale must be > 0, got {scale}")
+        scale = number(scale, "velocity limit scale", low=0.0, low_open=True)
         self.name = "velocity_limits"
         self.limit = scale * robot.velocity_limit
 
@@ -41,7 +40,8 @@ class ConfigurationLimit:
     kind = "position"
 
     def __init__(self, robot: Robot, margin: float = 0.0):
-        if margin < 0 or np.any(2 * margin >= robot.upper - robot.lower):
+        margin = number(margin, "joint limit margin", low=0.0)
+        if np.any(2 * margin >= robot.upper - robot.lower):
             raise WbikError(f"joint limit margin {margin} must be >= 0 and leave a range")
         self.name = "joint_limits"
         self.v_idx = robot.limited_v_index

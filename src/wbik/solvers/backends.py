@@ -13,8 +13,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import UnknownNameError
+from ..errors import UnknownNameError, WbikError, clip, shorten
 from ..qp import INF
+
+
+class QPFailure(RuntimeError):
+    """A back end that raised instead of returning (qpsolvers' ProblemError: quadprog on a
+    Hessian that is not positive definite, say): the solvers catch it as a failed solve (a
+    zero step, reported), it never escapes to the user as a traceback."""
 
 
 class DaqpBackend:
@@ -132,12 +138,15 @@ class QpsolversBackend:
     def __init__(self, solver: str):
         import qpsolvers
 
+        if not isinstance(solver, str):
+            raise WbikError(f"a QP back end is named by a string, got {shorten(solver)}")
         if solver not in qpsolvers.available_solvers:
             raise UnknownNameError("QP solver", solver,
                                    ["daqp", "proxsuite", *qpsolvers.available_solvers],
                                    " (installed for qpsolvers)")
         self.name = solver
         self._solve_qp = qpsolvers.solve_qp
+        self._errors = qpsolvers.QPError
 
     def solve(self, H, g, lb=None, ub=None, C=None, l=None, u=None, E=None, f=None):
         G = h = None
@@ -145,11 +154,16 @@ class QpsolversBackend:
             up, lo = u < INF / 2, l > -INF / 2
             G = np.vstack([C[up], -C[lo]])
             h = np.concatenate([u[up], -l[lo]])
-        return self._solve_qp(H, g, G, h, E, f, lb=lb, ub=ub, solver=self.name)
+        try:
+            return self._solve_qp(H, g, G, h, E, f, lb=lb, ub=ub, solver=self.name)
+        except self._errors as exc:  # (ProblemError, SolverError: not a user's traceback)
+            raise QPFailure(f"{self.name}: {clip(exc)}") from None
 
 
 def make_backend(name: str, **options):
     """A back end by name: ``daqp``, ``proxsuite`` or any name of qpsolvers."""
+    if not isinstance(name, str):
+        raise WbikError(f"a QP back end is named by a string, got {shorten(name)}")
     if name == "daqp":
         return DaqpBackend(**options)
     if name in ("proxsuite", "proxqp"):

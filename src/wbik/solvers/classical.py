@@ -12,8 +12,9 @@ import time
 import numpy as np
 
 from ..configuration import Configuration
-from ..errors import WbikError
+from ..errors import LARGEST, WbikError, number, shorten
 from ..stack import Stack
+from .elastic import finite
 from .report import LevelReport, StepReport, active_bounds
 from .weighted import check_dt
 
@@ -26,6 +27,8 @@ def damped_pinv(J: np.ndarray, damping: float = 0.0, rcond: float = 1e-12) -> np
     (or J^T J + lambda^2 I for a tall J) is well conditioned and a linear solve is exact and
     several times cheaper than the SVD on small matrices.
     """
+    if not 0.0 <= damping <= LARGEST:  # (inf would give NaN, a negative one a pole)
+        raise WbikError(f"damping must be in [0, {LARGEST:g}], got {shorten(damping)}")
     m, n = J.shape
     if damping > 0:
         if m <= n:
@@ -69,13 +72,16 @@ class ClassicalSolver:
     """Priority levels of the stack solved by ``prioritized`` (desired w_i = -gain e_i)."""
 
     def __init__(self, stack: Stack, damping: float = 1e-6):
+        if not isinstance(stack, Stack):
+            raise WbikError(f"a solver needs a wbik.Stack, got {shorten(stack)}")
         if stack.has_rows:
             names = [c.name for c in stack.constraints if c.kind in ("inequality", "equality")]
             raise WbikError(f"the classical solver cannot hold constraint rows "
                             f"({', '.join(names)}): its closed forms know no inequalities; "
                             "use the weighted or the hierarchical solver")
         self.stack = stack
-        self.damping = float(damping)
+        # (lambda^2 must stay finite: 1e9 squared is 1e18)
+        self.damping = number(damping, "the classical solver's damping", low=0.0)
         self.level_stacks = [Stack(stack.nv, [t for t in stack.tasks if t.priority == p])
                        for p in stack.priorities]
         self._lb, self._ub = np.zeros(stack.nv), np.zeros(stack.nv)
@@ -90,11 +96,21 @@ class ClassicalSolver:
             level.build(conf, dt)
             A, b = level.least_squares()
             systems.append((A, -b))
-        dq = prioritized(systems, self.damping)
         self.stack.bounds(conf, dt, self._lb, self._ub)
-        dq = np.minimum(np.maximum(dq, self._lb), self._ub)
+        try:
+            dq = prioritized(systems, self.damping)
+        except (ValueError, ArithmeticError) as exc:  # numpy's LinAlgError is a ValueError
+            dq, status = None, f"failed: {exc}"
+        else:
+            status = "solved" if finite(dq) else "failed: non-finite"
+        ok = status == "solved"
+        if ok:
+            dq = np.minimum(np.maximum(dq, self._lb), self._ub)
+        else:  # a zero step, as the QP solvers give: never NaN
+            self.failures += 1
+            dq = np.zeros(self.stack.nv)
         self._systems, self._dq = systems, dq
-        self.report = StepReport(True, "solved", time.perf_counter() - t0)
+        self.report = StepReport(ok, status, time.perf_counter() - t0)
         return dq.copy()
 
     def levels(self) -> list[LevelReport]:

@@ -7,7 +7,7 @@ import time
 import numpy as np
 
 from ..configuration import Configuration
-from ..errors import WbikError
+from ..errors import number
 from ..stack import Stack
 from .backends import make_backend
 from .elastic import finite, solve_constrained
@@ -17,8 +17,8 @@ DEFAULT_BACKEND = "daqp"
 
 
 def check_dt(dt: float) -> None:
-    if not dt > 0:
-        raise WbikError(f"dt must be > 0, got {dt}")
+    """A tick length must be a finite number > 0 s (not a boolean)."""
+    number(dt, "dt", low=0.0, low_open=True)
 
 
 class WeightedSolver:

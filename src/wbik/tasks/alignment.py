@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import WbikError
+from ..errors import WbikError, number
 from ..robot import Robot
-from .base import Task, as_unit
+from .base import Task, as_robot, as_unit
 from .kinematics import vector
 
 
 def _as_value(value) -> float:
-    value = float(value)
+    value = number(value, "an alignment target (a cosine)")
     if not -1.0 <= value <= 1.0:
         raise WbikError(f"an alignment target is a cosine in [-1, 1], got {value}")
     return value
@@ -28,6 +28,7 @@ class AlignmentTask(Task):
 
     def __init__(self, robot: Robot, frame: str, vector=(0, 0, 1), reference=(0, 0, 1),
                  weight=1.0, gain: float = 1.0, priority: int = 0, name: str | None = None):
+        self.robot = as_robot(robot)
         self.frame, self.frame_id = frame, robot.frame_id(frame)
         self.vector = as_unit(vector, "vector")
         self.reference = as_unit(reference, "reference")
@@ -40,7 +41,7 @@ class AlignmentTask(Task):
     def set_target(self, value) -> None:
         self.target = _as_value(value)
 
-    def set_target_from_configuration(self, conf) -> None:
+    def _target_from(self, conf) -> None:
         self.target = self.value(conf)
 
     def compute(self, conf, e, J):
@@ -61,6 +62,7 @@ class RelativeAlignmentTask(Task):
     def __init__(self, robot: Robot, frame: str, other: str, vector=(0, 0, 1),
                  other_vector=(0, 0, 1), weight=1.0, gain: float = 1.0, priority: int = 0,
                  name: str | None = None):
+        self.robot = as_robot(robot)
         self.frame, self.frame_id = frame, robot.frame_id(frame)
         self.other, self.other_id = other, robot.frame_id(other)
         self.vector = as_unit(vector, "vector")
@@ -76,7 +78,7 @@ class RelativeAlignmentTask(Task):
     def set_target(self, value) -> None:
         self.target = _as_value(value)
 
-    def set_target_from_configuration(self, conf) -> None:
+    def _target_from(self, conf) -> None:
         self.target = self.value(conf)
 
     def compute(self, conf, e, J):

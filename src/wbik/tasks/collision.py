@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import WbikError
+from ..errors import WbikError, number, shorten
 from .base import Task
 
 
@@ -21,17 +21,19 @@ class CollisionTask(Task):
 
     def __init__(self, scene, margin: float = 0.05, weight=1.0, gain: float = 1.0,
                  priority: int = 0, name: str = "collision"):
-        if not (np.isfinite(margin) and 0 < margin <= scene.influence_distance):
-            raise WbikError(f"collision task margin must be in (0, influence_distance = "
-                            f"{scene.influence_distance}] m, got {margin}")
-        self.scene, self.margin = scene, float(margin)
+        limit = getattr(scene, "influence_distance", None)
+        if limit is None:
+            raise WbikError(f"a collision task needs a wbik CollisionScene, got {shorten(scene)}")
+        self.scene = scene
+        self.margin = number(margin, f"collision task margin (at most influence_distance = "
+                             f"{limit:g} m)", low=0.0, low_open=True, high=limit)
         super().__init__(name, weight, gain, priority)
 
     @property
     def frame_ids(self) -> list[int]:
         return []
 
-    def set_target_from_configuration(self, conf) -> None:
+    def _target_from(self, conf) -> None:
         """The target is always zero penetration."""
 
     def compute(self, conf, e, J):

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import WbikError
+from ..errors import WbikError, shorten
 from ..robot import Robot
-from .base import Task, as_vector3
+from .base import Task, as_robot, as_vector3
 
 
 _AXES = {"x": 0, "y": 1, "z": 2}
@@ -22,8 +22,10 @@ class ComTask(Task):
 
     def __init__(self, robot: Robot, weight=1.0, gain: float = 1.0, priority: int = 0,
                  name: str = "com", axes: str = "xyz"):
-        if not axes or any(a not in _AXES for a in axes) or len(set(axes)) != len(axes):
-            raise WbikError(f"CoM axes must be letters of 'xyz', each once; got {axes!r}")
+        self.robot = as_robot(robot)
+        if not isinstance(axes, str) or not axes or any(a not in _AXES for a in axes) \
+                or len(set(axes)) != len(axes):
+            raise WbikError(f"CoM axes must be letters of 'xyz', each once; got {shorten(axes)}")
         self.axes = [_AXES[a] for a in axes]
         self.dim = len(self.axes)
         super().__init__(name, weight, gain, priority)
@@ -32,7 +34,7 @@ class ComTask(Task):
     def set_target(self, position) -> None:
         self.target = as_vector3(position, "CoM target")
 
-    def set_target_from_configuration(self, conf) -> None:
+    def _target_from(self, conf) -> None:
         self.target = conf.com().copy()
 
     def compute(self, conf, e, J):

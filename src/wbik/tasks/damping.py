@@ -6,7 +6,7 @@ import numpy as np
 
 from ..errors import WbikError
 from ..robot import Robot, as_index
-from .base import Task
+from .base import Task, as_robot
 
 
 class DampingTask(Task):
@@ -20,6 +20,7 @@ class DampingTask(Task):
 
     def __init__(self, robot: Robot, weight=1e-6, priority: int = 0, name: str = "damping",
                  joints: list[str] | None = None):
+        self.robot = as_robot(robot)
         if joints is None:
             self.selection = np.arange(robot.nv)
         elif isinstance(joints, str) or not joints:
@@ -33,9 +34,9 @@ class DampingTask(Task):
         self._identity = np.eye(robot.nv)[self.selection]
 
     def set_target(self, *_):
-        raise TypeError("a damping task has no target")
+        raise WbikError("a damping task has no target")
 
-    def set_target_from_configuration(self, conf) -> None:
+    def _target_from(self, conf) -> None:
         pass
 
     def compute(self, conf, e, J):

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import WbikError
+from ..errors import number
 from ..robot import Robot
-from .base import Task, as_vector3
+from .base import Task, as_robot, as_vector3
 from .kinematics import point
 
 
@@ -21,6 +21,7 @@ class DistanceTask(Task):
     def __init__(self, robot: Robot, frame: str, other: str, offset=(0, 0, 0),
                  other_offset=(0, 0, 0), distance: float = 0.1, weight=1.0, gain: float = 1.0,
                  priority: int = 0, name: str | None = None):
+        self.robot = as_robot(robot)
         self.frame, self.frame_id = frame, robot.frame_id(frame)
         self.other, self.other_id = other, robot.frame_id(other)
         self.offset = as_vector3(offset, "offset")
@@ -34,11 +35,9 @@ class DistanceTask(Task):
         return float(np.linalg.norm(a - b))
 
     def set_target(self, distance: float) -> None:
-        if not (np.isfinite(distance) and distance >= 0):
-            raise WbikError(f"a distance must be finite and >= 0, got {distance}")
-        self.target = float(distance)
+        self.target = number(distance, "a distance (m)", low=0.0)
 
-    def set_target_from_configuration(self, conf) -> None:
+    def _target_from(self, conf) -> None:
         self.target = self.value(conf)
 
     def compute(self, conf, e, J):

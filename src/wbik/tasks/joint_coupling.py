@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import WbikError
+from ..errors import WbikError, number, shorten
 from ..robot import Robot
-from .base import Task
+from .base import Task, as_robot
 
 
 class JointCouplingTask(Task):
@@ -20,8 +20,10 @@ class JointCouplingTask(Task):
 
     def __init__(self, robot: Robot, coefficients: dict[str, float], offset: float = 0.0,
                  weight=1.0, gain: float = 1.0, priority: int = 0, name: str = "coupling"):
-        if not coefficients:
-            raise WbikError("a joint coupling needs at least one joint coefficient")
+        self.robot = as_robot(robot)
+        if not isinstance(coefficients, dict) or not coefficients:
+            raise WbikError("a joint coupling needs at least one joint coefficient (a mapping "
+                            f"of joint names to numbers), got {shorten(coefficients)}")
         m = robot.model
         self.q_idx, self.v_idx, c = [], [], []
         for joint, coefficient in coefficients.items():
@@ -30,19 +32,18 @@ class JointCouplingTask(Task):
                 raise WbikError(f"joint {joint!r} is not a one-dof joint; it cannot be coupled")
             self.q_idx.append(m.idx_qs[j])
             self.v_idx.append(m.idx_vs[j])
-            c.append(float(coefficient))
+            c.append(number(coefficient, f"joint coupling coefficient of {joint!r}"))
         self.coefficients = np.array(c)
-        if not np.all(np.isfinite(self.coefficients)) or not np.isfinite(offset):
-            raise WbikError("joint coupling coefficients and offset must be finite")
+        offset = number(offset, "joint coupling offset")
         self.row = np.zeros(robot.nv)
         np.add.at(self.row, self.v_idx, self.coefficients)
         super().__init__(name, weight, gain, priority)
         self.target = float(offset)
 
     def set_target(self, offset: float) -> None:
-        self.target = float(offset)
+        self.target = number(offset, "joint coupling offset")
 
-    def set_target_from_configuration(self, conf) -> None:
+    def _target_from(self, conf) -> None:
         pass  # the relation is the target
 
     def compute(self, conf, e, J):

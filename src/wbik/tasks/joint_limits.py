@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import WbikError
+from ..errors import WbikError, number
 from ..robot import Robot
-from .base import Task
+from .base import Task, as_robot
 
 
 class JointLimitTask(Task):
@@ -21,18 +21,18 @@ class JointLimitTask(Task):
 
     def __init__(self, robot: Robot, margin: float = 0.1, weight=1.0, gain: float = 1.0,
                  priority: int = 0, name: str = "joint_limits"):
-        if not margin > 0:
-            raise WbikError(f"joint-limit margin must be > 0, got {margin}")
-        self.margin = float(margin)
+        self.robot = as_robot(robot)
+        self.margin = number(margin, "joint-limit margin", low=0.0, low_open=True)
         self.q_idx, self.v_idx = robot.limited_q, robot.limited_v
         self.lower, self.upper = robot.lower, robot.upper
         super().__init__(name, weight, gain, priority)
         self.target = 0.0
 
     def set_target(self, *_):
-        raise TypeError("a joint-limit task always drives its penetration to 0")
+        raise WbikError("a joint-limit task has no target: it always drives its "
+                        "penetration to 0")
 
-    def set_target_from_configuration(self, conf) -> None:
+    def _target_from(self, conf) -> None:
         pass
 
     def compute(self, conf, e, J):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..robot import Robot
-from .base import Task, as_unit, as_vector3
+from .base import Task, as_robot, as_unit, as_vector3
 from .kinematics import point, vector
 
 
@@ -21,6 +21,7 @@ class LookAtTask(Task):
 
     def __init__(self, robot: Robot, frame: str, axis=(1, 0, 0), offset=(0, 0, 0), weight=1.0,
                  gain: float = 1.0, priority: int = 0, name: str | None = None):
+        self.robot = as_robot(robot)
         self.frame, self.frame_id = frame, robot.frame_id(frame)
         self.axis = as_unit(axis, "axis")
         self.offset = as_vector3(offset, "offset")  # the eye, in F's axes
@@ -30,7 +31,7 @@ class LookAtTask(Task):
     def set_target(self, position) -> None:
         self.target = as_vector3(position, "point to look at")
 
-    def set_target_from_configuration(self, conf) -> None:
+    def _target_from(self, conf) -> None:
         """Look at whatever the axis points at now, 1 m away."""
         o = point(conf, self.frame_id, self.offset)[0]
         self.target = o + conf.frame_pose(self.frame_id).rotation @ self.axis
@@ -45,6 +46,7 @@ class LookAtTask(Task):
         J[:] = Jv + (np.eye(3) - np.outer(u, u)) @ Jo / max(dist, 1e-12)
 
     def errors(self, conf):
+        self.check_configuration(conf)
         o = point(conf, self.frame_id, self.offset)[0]
         Rv = conf.frame_pose(self.frame_id).rotation @ self.axis
         sight = self.target - o

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ..errors import WbikError
+from ..errors import array
 from ..robot import Robot
-from .base import Task
-from .frame import as_rotation
+from .base import Task, as_robot
+from .frame import as_matrix, as_rotation
 
 
 class OrientationTask(Task):
@@ -22,6 +22,7 @@ class OrientationTask(Task):
 
     def __init__(self, robot: Robot, frame: str, weight=1.0, gain: float = 1.0,
                  priority: int = 0, name: str | None = None):
+        self.robot = as_robot(robot)
         self.frame = frame
         self.frame_id = robot.frame_id(frame)
         super().__init__(name or frame, weight, gain, priority)
@@ -29,15 +30,11 @@ class OrientationTask(Task):
 
     def set_target(self, rotation) -> None:
         """A 3x3 rotation matrix or a quaternion (w, x, y, z)."""
-        r = np.asarray(rotation, dtype=float)
-        if r.shape == (3, 3):
-            if not np.allclose(r.T @ r, np.eye(3), atol=1e-6) or np.linalg.det(r) < 0:
-                raise WbikError("target rotation matrix is not orthonormal")
-            self.target = r.copy()
-        else:
-            self.target = as_rotation(r)
+        r = array(rotation, "target rotation (a 3x3 rotation matrix or a quaternion w, x, "
+                  "y, z)")
+        self.target = as_matrix(r) if r.shape == (3, 3) else as_rotation(r)
 
-    def set_target_from_configuration(self, conf) -> None:
+    def _target_from(self, conf) -> None:
         self.target = conf.frame_pose(self.frame_id).rotation.copy()
 
     def compute(self, conf, e, J):

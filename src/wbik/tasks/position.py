@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..robot import Robot
-from .base import Task, as_vector3
+from .base import Task, as_robot, as_vector3
 from .kinematics import point
 
 
@@ -20,6 +20,7 @@ class PositionTask(Task):
 
     def __init__(self, robot: Robot, frame: str, offset=(0.0, 0.0, 0.0), weight=1.0,
                  gain: float = 1.0, priority: int = 0, name: str | None = None):
+        self.robot = as_robot(robot)
         self.frame = frame
         self.frame_id = robot.frame_id(frame)
         self.offset = as_vector3(offset, "offset")
@@ -33,7 +34,7 @@ class PositionTask(Task):
     def set_target(self, position) -> None:
         self.target = as_vector3(position, "target position")
 
-    def set_target_from_configuration(self, conf) -> None:
+    def _target_from(self, conf) -> None:
         self.target = self.point(conf).copy()
 
     def compute(self, conf, e, J):

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from ..errors import WbikError
+from ..errors import array
 from ..robot import Robot, as_index
-from .base import Task
+from .base import Task, as_robot
 
 
 class PostureTask(Task):
@@ -21,6 +21,7 @@ class PostureTask(Task):
 
     def __init__(self, robot: Robot, weight=1.0, gain: float = 1.0, priority: int = 0,
                  name: str = "posture"):
+        self.robot = as_robot(robot)
         self.model = robot.model
         start = robot.base_v.stop  # 6 (free flyer), 3 (mobile base) or 0
         self.selection = np.arange(start, robot.nv)
@@ -31,12 +32,11 @@ class PostureTask(Task):
         self.target = robot.q0
 
     def set_target(self, q) -> None:
-        q = np.array(q, dtype=float).reshape(-1)
-        if q.shape != (self.model.nq,) or not np.all(np.isfinite(q)):
-            raise WbikError(f"posture target needs {self.model.nq} finite values")
+        q = array(q, f"posture target (robot {self.robot.name!r}, nq = {self.model.nq})",
+                  (self.model.nq,))
         self.target = q
 
-    def set_target_from_configuration(self, conf) -> None:
+    def _target_from(self, conf) -> None:
         self.target = conf.q.copy()
 
     def compute(self, conf, e, J):

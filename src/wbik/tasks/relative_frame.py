@@ -6,7 +6,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..robot import Robot
-from .base import Task, as_weight
+from .base import Task, as_robot, as_weight
 from .frame import as_pose
 
 
@@ -24,6 +24,7 @@ class RelativeFrameTask(Task):
     def __init__(self, robot: Robot, frame: str, reference: str, position_weight=1.0,
                  orientation_weight=1.0, gain: float = 1.0, priority: int = 0,
                  name: str | None = None):
+        self.robot = as_robot(robot)
         self.frame, self.frame_id = frame, robot.frame_id(frame)
         self.reference, self.reference_id = reference, robot.frame_id(reference)
         weight = np.concatenate([as_weight(position_weight, 3, "position_weight"),
@@ -38,7 +39,7 @@ class RelativeFrameTask(Task):
         """Pose of frame i in frame j: SE3, 4x4 matrix or (position, quat_wxyz)."""
         self.target = as_pose(pose)
 
-    def set_target_from_configuration(self, conf) -> None:
+    def _target_from(self, conf) -> None:
         self.target = self.value(conf)
 
     def compute(self, conf, e, J):
@@ -50,6 +51,7 @@ class RelativeFrameTask(Task):
         np.matmul(pin.Jlog6(error), body, out=J)
 
     def errors(self, conf):
+        self.check_configuration(conf)
         T = self.value(conf)
         return {
             "error": float(np.linalg.norm(pin.log6(self.target.actInv(T)).vector)),

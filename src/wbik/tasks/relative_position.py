@@ -6,7 +6,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..robot import Robot
-from .base import Task, as_vector3
+from .base import Task, as_robot, as_vector3
 from .kinematics import point
 
 
@@ -22,6 +22,7 @@ class RelativePositionTask(Task):
     def __init__(self, robot: Robot, frame: str, reference: str, offset=(0, 0, 0),
                  reference_offset=(0, 0, 0), weight=1.0, gain: float = 1.0,
                  priority: int = 0, name: str | None = None):
+        self.robot = as_robot(robot)
         self.frame, self.frame_id = frame, robot.frame_id(frame)
         self.reference, self.reference_id = reference, robot.frame_id(reference)
         self.offset = as_vector3(offset, "offset")
@@ -42,7 +43,7 @@ class RelativePositionTask(Task):
     def set_target(self, position) -> None:
         self.target = as_vector3(position, "target position (in the reference frame)")
 
-    def set_target_from_configuration(self, conf) -> None:
+    def _target_from(self, conf) -> None:
         self.target = self.value(conf).copy()
 
     def compute(self, conf, e, J):

@@ -6,7 +6,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..robot import Robot
-from .base import Task, as_unit
+from .base import Task, as_robot, as_unit
 from .kinematics import vector
 
 
@@ -21,6 +21,7 @@ class RelativeVectorTask(Task):
 
     def __init__(self, robot: Robot, frame: str, reference: str, vector=(0, 0, 1), weight=1.0,
                  gain: float = 1.0, priority: int = 0, name: str | None = None):
+        self.robot = as_robot(robot)
         self.frame, self.frame_id = frame, robot.frame_id(frame)
         self.reference, self.reference_id = reference, robot.frame_id(reference)
         self.vector = as_unit(vector, "vector")
@@ -34,7 +35,7 @@ class RelativeVectorTask(Task):
     def set_target(self, direction) -> None:
         self.target = as_unit(direction, "target direction (in the reference frame)")
 
-    def set_target_from_configuration(self, conf) -> None:
+    def _target_from(self, conf) -> None:
         self.target = self.value(conf).copy()
 
     def compute(self, conf, e, J):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..robot import Robot
-from .base import Task, as_unit
+from .base import Task, as_robot, as_unit
 from .kinematics import vector
 
 
@@ -19,6 +19,7 @@ class VectorTask(Task):
 
     def __init__(self, robot: Robot, frame: str, vector=(0.0, 0.0, 1.0), weight=1.0,
                  gain: float = 1.0, priority: int = 0, name: str | None = None):
+        self.robot = as_robot(robot)
         self.frame, self.frame_id = frame, robot.frame_id(frame)
         self.vector = as_unit(vector, "vector")
         super().__init__(name or f"{frame}_vector", weight, gain, priority)
@@ -31,7 +32,7 @@ class VectorTask(Task):
         """A world direction; it is normalised (the attached vector is a unit vector)."""
         self.target = as_unit(direction, "target direction")
 
-    def set_target_from_configuration(self, conf) -> None:
+    def _target_from(self, conf) -> None:
         self.target = self.value(conf).copy()
 
     def compute(self, conf, e, J):
