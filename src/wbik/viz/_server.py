@@ -15,6 +15,7 @@ second. It prints ``zmq_url=...`` and ``web_url=...`` on stdout, then nothing mo
 from __future__ import annotations
 
 import argparse
+import base64
 import os
 import signal
 import sys
@@ -48,8 +49,86 @@ class _CheckedWebSocket(mz.WebSocketHandler):
         return host in allowed and origin_host in allowed
 
 
+def scene_commands(tree) -> list[bytes]:
+    """The scene as Meshcat commands, in the order a page must apply them: every node's
+    object, properties and transform (tree order), then the animations.
+
+    meshcat's own order puts an animation where its node is (the root's comes first), so a
+    page could start a replay before the robot's placements arrive, and those placements,
+    arriving after the replay has ended, then left it on the first configuration."""
+    scene, animations = [], []
+    for node in mz.walk(tree):
+        if node.object is not None:
+            scene.append(node.object)
+        scene.extend(node.properties)
+        if node.transform is not None:
+            scene.append(node.transform)
+        if node.animation is not None:
+            animations.append(node.animation)
+    return scene + animations
+
+
+# A page replays the commands in their order: meshcat's own static page starts one fetch()
+# per command and applies each when it resolves, in whatever order they resolve.
+_ORDERED_SCRIPT = """
+var wbik_commands = [
+{fetches}
+];
+(async () => {{
+    for (const pending of wbik_commands) {{
+        try {{  // one bad command must not stop the others
+            const buffer = await (await pending).arrayBuffer();
+            viewer.handle_command_bytearray(new Uint8Array(buffer));
+        }} catch (error) {{
+            console.error(error);
+        }}
+    }}
+}})();
+"""
+
+
+def static_html(tree) -> str:
+    """One self-contained page (viewer script and scene inlined) that applies the scene's
+    commands in order (``scene_commands``)."""
+    fetches = ",\n".join(
+        'fetch("data:application/octet-binary;base64,{}")'.format(
+            base64.b64encode(data).decode("ascii")) for data in scene_commands(tree))
+    with open(os.path.join(mz.VIEWER_ROOT, "main.min.js")) as f:
+        viewer_js = f.read()
+    return _PAGE.format(viewer_js=viewer_js, commands=_ORDERED_SCRIPT.format(fetches=fetches))
+
+
+_PAGE = """<!DOCTYPE html>
+<html>
+    <head> <meta charset=utf-8> <title>MeshCat</title> </head>
+    <body>
+        <div id="meshcat-pane">
+        </div>
+        <script>
+{viewer_js}
+        </script>
+        <script>
+            var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+{commands}
+        </script>
+        <style>
+            body {{margin: 0; }}
+            #meshcat-pane {{
+                width: 100vw;
+                height: 100vh;
+                overflow: hidden;
+            }}
+        </style>
+        <script id="embedded-json"></script>
+    </body>
+</html>
+"""
+
+
 class BoundBridge(mz.ZMQWebSocketBridge):
-    """meshcat's ZMQ <-> websocket bridge with every socket bound to ``host``."""
+    """meshcat's ZMQ <-> websocket bridge with every socket bound to ``host``; a page gets
+    the scene with the animations last (``scene_commands``), on connecting and in
+    ``static_html``."""
 
     def make_app(self):
         return _BoundApplication(self.host, [
@@ -62,7 +141,14 @@ class BoundBridge(mz.ZMQWebSocketBridge):
         if frames and frames[0] == b"clients":
             self.zmq_socket.send(str(len(self.websocket_pool)).encode())
             return
+        if frames and frames[0] == b"get_scene":
+            self.zmq_socket.send(static_html(self.tree).encode("utf-8"))
+            return
         super().handle_zmq(frames)
+
+    def send_scene(self, websocket):
+        for data in scene_commands(self.tree):
+            websocket.write_message(data, binary=True)
 
 
 def main(argv=None) -> None:

@@ -40,6 +40,88 @@ return n;
 """
 
 
+# For each Meshcat path given: whether its object was built, whether it and its ancestors are
+# visible, its meshes' triangles, how many of them one render of the scene draws (every draw
+# call three.js makes for it, frustum culling off), the lowest opacity of the materials drawn,
+# and its box in the axes of /meshcat (wbik's world frame: the robot's placements are sent in
+# it). Paths that do not exist are not created.
+_OBJECT_REPORT = """
+const paths = arguments[0];
+const THREE = MeshCat.THREE;
+function find(path) {
+    let node = viewer.scene_tree;
+    for (const name of path) {
+        node = node && node.children[name];
+    }
+    return node;
+}
+const world = find(['meshcat']);
+viewer.scene.updateMatrixWorld(true);
+const toWorld = new THREE.Matrix4().copy(world.object.matrixWorld).invert();
+const M = new THREE.Matrix4();
+const report = [];
+const hooked = [];
+for (const path of paths) {
+    const node = find(path.concat(['<object>']));
+    const entry = {built: false};
+    report.push(entry);
+    if (!node) continue;
+    let visible = true;
+    for (let o = node.object; o; o = o.parent) visible = visible && o.visible;
+    Object.assign(entry, {built: true, visible: visible, meshes: 0, triangles: 0, drawn: 0,
+                          opacity: 1, lo: [Infinity, Infinity, Infinity],
+                          hi: [-Infinity, -Infinity, -Infinity]});
+    node.object.traverse(m => {
+        if (!m.isMesh || !m.geometry || !m.geometry.attributes.position) return;
+        const g = m.geometry, pos = g.attributes.position;
+        entry.meshes += 1;
+        entry.triangles += (g.index ? g.index.count : pos.count) / 3;
+        const e = M.multiplyMatrices(toWorld, m.matrixWorld).elements;
+        const a = pos.array, stride = pos.isInterleavedBufferAttribute ? pos.data.stride : 3;
+        const off = pos.isInterleavedBufferAttribute ? pos.offset : 0;
+        let x0 = entry.lo[0], y0 = entry.lo[1], z0 = entry.lo[2];
+        let x1 = entry.hi[0], y1 = entry.hi[1], z1 = entry.hi[2];
+        for (let i = 0; i < pos.count; i++) {
+            const k = i * stride + off, x = a[k], y = a[k + 1], z = a[k + 2];
+            const wx = e[0] * x + e[4] * y + e[8] * z + e[12];
+            const wy = e[1] * x + e[5] * y + e[9] * z + e[13];
+            const wz = e[2] * x + e[6] * y + e[10] * z + e[14];
+            if (wx < x0) x0 = wx;
+            if (wx > x1) x1 = wx;
+            if (wy < y0) y0 = wy;
+            if (wy > y1) y1 = wy;
+            if (wz < z0) z0 = wz;
+            if (wz > z1) z1 = wz;
+        }
+        entry.lo = [x0, y0, z0];
+        entry.hi = [x1, y1, z1];
+        hooked.push([m, m.frustumCulled, m.onAfterRender]);
+        m.frustumCulled = false;
+        m.onAfterRender = (renderer, scene, camera, geometry, material, group) => {
+            const n = group ? group.count : (geometry.index ? geometry.index.count
+                                                            : geometry.attributes.position.count);
+            entry.drawn += Math.min(n, (geometry.index ? geometry.index.count
+                                        : geometry.attributes.position.count)) / 3;
+            entry.opacity = Math.min(entry.opacity, material.opacity);
+        };
+    });
+    if (!entry.meshes) {
+        entry.lo = null;
+        entry.hi = null;
+    }
+}
+try {
+    viewer.renderer.render(viewer.scene, viewer.camera);
+} finally {
+    for (const [m, culled, hook] of hooked) {
+        m.frustumCulled = culled;
+        m.onAfterRender = hook;
+    }
+}
+return report;
+"""
+
+
 def missing() -> str | None:
     """Why browser screenshots cannot be taken here, or None when they can."""
     for path in (CHROMIUM, CHROMEDRIVER):
@@ -154,6 +236,16 @@ class Browser:
         """Pause the animation and show time t (s)."""
         self.run("viewer.animator.pause(); viewer.animator.seek(arguments[0]); "
                  "viewer.render();", float(t))
+
+    def object_report(self, paths) -> list[dict]:
+        """What the page made of the objects at these Meshcat paths (lists of names, e.g.
+        ``["meshcat", "pinocchio", "visuals", "base_link_0"]``), one dict each: ``built``
+        (False: nothing there), ``visible`` (it and every ancestor), ``meshes``,
+        ``triangles``, ``drawn`` (the triangles one render of the scene draws for it, with
+        frustum culling off: fewer than ``triangles`` when a sub-mesh has no drawable
+        material), ``opacity`` (lowest over the materials drawn) and ``lo``/``hi``, its
+        box in the axes of /meshcat (wbik's world frame)."""
+        return self.run(_OBJECT_REPORT, [list(p) for p in paths])
 
     def set_visible(self, path, visible: bool) -> None:
         self.run("const n = viewer.scene_tree.find(arguments[0]); n.object.visible = arguments[1];"

@@ -241,12 +241,19 @@ def shape_parts(shape: Shape) -> list[tuple[str, mg.Geometry, np.ndarray]]:
 
 
 def mesh_geometry(file: str) -> mg.Geometry:
-    """A mesh file as Meshcat geometry: STL, OBJ and DAE files as they are (the browser
-    parses them), any other format Coal reads as its triangles."""
+    """A mesh file as Meshcat geometry: STL files as they are (the browser parses them), OBJ
+    and DAE files read by wbik (``wbik.viz.meshes``: the browser would merge their
+    sub-meshes, which fails for some files; as they are when wbik cannot read them), any
+    other format Coal reads as its triangles."""
+    from . import meshes
+
     suffix = Path(file).suffix.lower()
     readers = {".stl": mg.StlMeshGeometry, ".obj": mg.ObjMeshGeometry,
                ".dae": mg.DaeMeshGeometry}
     try:
+        geometry = meshes.file_geometry(file)
+        if geometry is not None:
+            return geometry
         if suffix in readers:
             return readers[suffix].from_file(file)
         import coal
@@ -324,6 +331,8 @@ def geometry_points(model: pin.Model, geom_model: pin.GeometryModel | None, qs,
 
 
 def _geometry_points(model, geom_model, q) -> list[np.ndarray]:
+    import coal
+
     data = model.createData()
     pin.forwardKinematics(model, data, q)
     points = []
@@ -340,7 +349,10 @@ def _geometry_points(model, geom_model, q) -> list[np.ndarray]:
                 if np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(hi >= lo):
                     corners = np.array([[x, y, z] for x in (lo[0], hi[0])
                                         for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-                    corners = corners * np.asarray(obj.meshScale)
+                    # a mesh's BVH was loaded with meshScale applied already; a primitive
+                    # is drawn at its size times meshScale
+                    if not isinstance(obj.geometry, coal.BVHModelBase):
+                        corners = corners * np.asarray(obj.meshScale)
             except (AttributeError, RuntimeError):
                 pass
             points.extend(M.rotation @ c + M.translation for c in corners)

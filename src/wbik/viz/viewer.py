@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import contextlib
 import io
+import logging
 import time
 import webbrowser
 from collections.abc import Sequence
+from pathlib import Path
 
 import warnings
 
@@ -21,11 +23,75 @@ from pinocchio.visualize import MeshcatVisualizer
 
 from ..robot import Robot
 from . import balance as _balance
-from . import scene
+from . import meshes, scene
 from .process import ServerProcess, ViewerError
+
+log = logging.getLogger(__name__)
 
 DEFAULT_FPS = 30.0
 REQUEST_TIMEOUT_MS = 20_000  # a reply slower than this means the server is gone
+_PRIMITIVES = ("BOX", "CYLINDER", "SPHERE", "CAPSULE", "CONE")
+
+
+def _pin_material(obj, color=None):
+    """The material Pinocchio's viewer gives a mesh it sends with a material of its own: the
+    URDF colour (or ``color``), translucent below alpha 1 (the Phong parameters it sets as
+    attributes never reach the page, so none are set here either)."""
+    import meshcat.geometry as mg
+
+    rgba = list(obj.meshColor if color is None else color)
+    alpha = float(rgba[3])
+    return mg.MeshPhongMaterial(color=scene.color_int(rgba[:3]), opacity=alpha,
+                                transparent=alpha != 1.0)
+
+
+class _Visualizer(MeshcatVisualizer):
+    """Pinocchio's MeshcatVisualizer, except that .dae and .obj mesh files are read on wbik's
+    side (``wbik.viz.meshes``) and sent as ready buffers: Meshcat's page merges their
+    sub-meshes itself, which drops some objects and hides others. A visual COLLADA mesh keeps
+    its own materials (as Meshcat's page would show it); an OBJ mesh, and any mesh drawn in
+    one colour (collision geometry), gets Pinocchio's material. ``collision_material``, when
+    set, is used instead for collision geometry read from files (STL included)."""
+
+    collision_material = None
+
+    def file_geometry(self, obj):
+        """A mesh file's geometry for one material: read by wbik (.dae, .obj) when it
+        matches Coal's copy, else Meshcat's own loader (STL), else None."""
+        import meshcat.geometry as mg
+
+        if meshes.convertible(obj.meshPath):
+            data = meshes.read_mesh(obj.meshPath, looks=False)
+            if data is not None and meshes.matches_coal(data, obj):
+                return meshes.plain_geometry(data)
+        geom = self.loadMeshFromFile(obj)
+        return geom if isinstance(geom, mg.Geometry) and not hasattr(geom, "path") else None
+
+    def loadViewerGeometryObject(self, geometry_object, geometry_type, color=None):
+        import pinocchio as pin
+
+        obj = geometry_object
+        path = obj.meshPath or ""
+        if path and path.upper() not in _PRIMITIVES:
+            node = self.viewer[self.getViewerNodeName(obj, geometry_type)]
+            if geometry_type == pin.GeometryType.COLLISION and self.collision_material is not None:
+                geom = self.file_geometry(obj)
+                if geom is not None:
+                    node.set_object(geom, self.collision_material)
+                    return
+            elif meshes.convertible(path):
+                looks = geometry_type == pin.GeometryType.VISUAL and \
+                    Path(path).suffix.lower() == ".dae"
+                data = meshes.read_mesh(path, looks=looks)
+                if data is not None and meshes.matches_coal(data, obj):
+                    if looks:
+                        node.set_object(meshes.looks_mesh(data))
+                    else:
+                        node.set_object(meshes.plain_geometry(data), _pin_material(obj, color))
+                    return
+                log.debug("%s: %s %s; Meshcat's page reads it", obj.name, path,
+                          "unreadable" if data is None else "does not match Coal's copy")
+        super().loadViewerGeometryObject(geometry_object, geometry_type, color)
 
 
 class Viewer:
@@ -52,13 +118,15 @@ class Viewer:
             with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL itself
                 self.vis = meshcat.Visualizer(zmq_url=self._server.zmq_url)
             self._guard_socket()
-            self.pin_viz = MeshcatVisualizer(robot.model, robot.collision_model,
-                                             robot.visual_model)
+            # collision geometry is sent only when shown (the page would load it for nothing)
+            self.pin_viz = _Visualizer(robot.model,
+                                       robot.collision_model if self.show_collision else None,
+                                       robot.visual_model)
+            if self.show_collision:
+                self.pin_viz.collision_material = self._collision_material()
             self.pin_viz.initViewer(viewer=self.vis)
             self.pin_viz.loadViewerModel(rootNodeName=scene.ROOT,
                                          collision_color=list(scene.COLLISION_RGBA))
-            if self.show_collision:
-                self._relight_collision_meshes()
             self.pin_viz.displayCollisions(self.show_collision)
             self.q = robot.q0
             self.set_background()
@@ -71,26 +139,17 @@ class Viewer:
             self.close()
             raise
 
-    def _relight_collision_meshes(self) -> None:
+    @staticmethod
+    def _collision_material():
         """Collision meshes read from files get an unlit material (the STL files of the
         bundled robots carry zero or invalid normals, which leave a lit material black),
-        drawn through the visual meshes they often coincide with."""
+        drawn through the visual meshes they often coincide with or sit just inside of.
+        Primitives keep Pinocchio's lit material (their shapes have proper normals)."""
         import meshcat.geometry as mg
-        import pinocchio as pin
 
         r, g, b, a = scene.COLLISION_RGBA
-        # unlit (normals ignored), and seen through the visual meshes it coincides with or
-        # sits just inside of
-        mat = mg.MeshBasicMaterial(color=scene.color_int((r, g, b)), opacity=a,
-                                   transparent=True, depthTest=False, depthWrite=False)
-        for obj in self.robot.collision_model.geometryObjects:
-            if not obj.meshPath or obj.meshPath.upper() in ("BOX", "CYLINDER", "SPHERE",
-                                                             "CAPSULE", "CONE"):
-                continue  # a primitive: Pinocchio's own shape has proper normals
-            geom = self.pin_viz.loadMeshFromFile(obj)
-            if isinstance(geom, mg.Geometry) and not hasattr(geom, "path"):
-                name = self.pin_viz.getViewerNodeName(obj, pin.GeometryType.COLLISION)
-                self.vis[name].set_object(geom, mat)
+        return mg.MeshBasicMaterial(color=scene.color_int((r, g, b)), opacity=a,
+                                    transparent=True, depthTest=False, depthWrite=False)
 
     def _guard_socket(self) -> None:
         sock = self.vis.window.zmq_socket
@@ -206,7 +265,7 @@ class Viewer:
             if isinstance(obj.geometry, coal.ShapeBase):
                 geom = self.pin_viz.loadPrimitive(obj)
             else:
-                geom = self.pin_viz.loadMeshFromFile(obj)
+                geom = self.pin_viz.file_geometry(obj)
             if not isinstance(geom, mg.Geometry):
                 continue
             node = self.vis[self.collision_node(name)][scene.WARNING_CHILD]
