@@ -10,6 +10,7 @@ from .ik import IKResult, IKSolver, solve_ik
 from .robot import Robot, load_robot
 from .solvers import ClassicalSolver, HierarchicalSolver, WeightedSolver
 from .qp import QP
+from .reach import BatchResult, batch_ik, reach_map
 from .stack import Stack
 from .tasks import (AlignmentTask, ComTask, DampingTask, DistanceTask, FrameTask,
                     JointCouplingTask, JointLimitTask, LookAtTask, OrientationTask,
@@ -22,6 +23,7 @@ __all__ = [
     "Robot", "load_robot", "Configuration", "Stack", "QP",
     "WeightedSolver", "HierarchicalSolver", "ClassicalSolver",
     "solve_ik", "IKSolver", "IKResult", "analytic_ik", "AnalyticIK",
+    "batch_ik", "BatchResult", "reach_map",
     "Task", "FrameTask", "PositionTask", "OrientationTask", "VectorTask",
     "RelativePositionTask", "RelativeVectorTask", "RelativeFrameTask", "AlignmentTask",
     "RelativeAlignmentTask", "ComTask", "PostureTask", "DampingTask", "JointLimitTask",

@@ -517,5 +517,66 @@ def _print_every(r, frame: str, goal, as_json: bool) -> None:
     sys.exit(0 if solutions else 3)
 
 
+@main.command()
+@click.argument("robot")
+@click.option("--frame", help="Frame (or registry role) to map.")
+@click.option("--grid", nargs=3, metavar="X0:X1:DX Y0:Y1:DY Z0:Z1:DZ",
+              help="Positions (world frame, m): from X0 to X1 in steps of DX (one value: a "
+                   "single slice), likewise y and z.")
+@click.option("--orientations", type=click.IntRange(min=0),
+              help="Orientations per position: the frame's z axis along N directions spread "
+                   "over the sphere (1: straight down) [default: 0, positions only].")
+@click.option("--poses", type=click.Path(dir_okay=False),
+              help="Targets from a file instead of a grid: rows x y z qw qx qy qz (or x y z) "
+                   "in .csv/.txt/.npy/.npz, or 4x4 matrices in .npy.")
+@click.option("--out", type=click.Path(dir_okay=False),
+              help="The array file, one row per target: .npz, or .parquet (needs pyarrow).")
+@click.option("--summary", type=click.Path(dir_okay=False),
+              help="Write the summary as JSON to this file.")
+@click.option("--plot", type=click.Path(dir_okay=False),
+              help="PNG of the map's slices (the fraction of orientations reached).")
+@click.option("--slice-axis", type=click.Choice(["x", "y", "z"]),
+              help="Axis the --plot slices cut across [default: z].")
+@click.option("--viz", is_flag=True,
+              help="Show the map as coloured points over the robot in a browser (Meshcat, "
+                   "127.0.0.1 only).")
+@click.option("--record", type=click.Path(dir_okay=False),
+              help="Write the map over the robot as a self-contained .html page.")
+@click.option("--workers", type=click.IntRange(min=1),
+              help="Worker processes (or Ray actors) [default: every core; Ray: every CPU "
+                   "of the cluster].")
+@click.option("--engine", type=click.Choice(["pool", "ray"]),
+              help="pool: processes on this machine; ray: Ray actors (pip install "
+                   "'wbik[ray]') [default: pool].")
+@click.option("--address", help="An existing Ray cluster (auto, HOST:6379, "
+                                "ray://HOST:10001); implies --engine ray.")
+@click.option("--chunk-size", type=click.IntRange(min=1),
+              help="Targets per chunk; the results depend on it [default: 100].")
+@click.option("--seed", type=click.IntRange(min=0), help="Seed of the restarts [default: 0].")
+@click.option("--restarts", type=click.IntRange(min=0),
+              help="Random restarts per target [default: 3].")
+@click.option("--no-neighbours", is_flag=True,
+              help="Start every target from the default posture, not from a neighbour's "
+                   "solution.")
+@click.option("--locked-joint", "locked_joints", multiple=True, metavar="NAME",
+              help="Lock a joint (or a glob) at the default posture; repeatable.")
+@click.option("--resume", is_flag=True,
+              help="Complete an interrupted run from OUT.partial (its chunks not solved "
+                   "again).")
+@click.option("--quiet", "-q", is_flag=True, help="Print nothing but errors.")
+@_user_errors
+def reach(robot, quiet, **given):
+    """Reachability map of a frame over a grid of positions times orientations, or over
+    poses from a file, with batch IK on every core (or a Ray cluster).
+
+    ROBOT is a robot (registry, example-robot-data name, URDF) or a YAML file with the same
+    keys (docs/reach.md); options given here override the file's. Same seed, same results
+    whichever engine and number of workers. Ctrl-C keeps the finished chunks in OUT.partial
+    (exit 130); --resume completes the run."""
+    from .reach.command import run_reach
+
+    run_reach(robot, given, click.echo, quiet)
+
+
 if __name__ == "__main__":
     main()
