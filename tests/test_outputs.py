@@ -32,11 +32,12 @@ def rows(path):
 
 
 def test_sigint_during_the_run_exits_130_and_keeps_the_old_files(tmp_path):
-    out, summary = tmp_path / "t.csv", tmp_path / "s.json"
+    out, summary, replay = tmp_path / "t.csv", tmp_path / "s.json", tmp_path / "r.html"
     out.write_text("old trajectory\n")
     summary.write_text("old summary\n")
+    replay.write_text("old replay\n")
     proc = wbik("run", CONFIG, "--duration", "600", "--out", str(out), "--summary",
-                str(summary), "--quiet")
+                str(summary), "--record", str(replay), "--quiet")
     time.sleep(4.0)  # well into the run (import, load, then ticks)
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=60)
@@ -44,7 +45,8 @@ def test_sigint_during_the_run_exits_130_and_keeps_the_old_files(tmp_path):
     assert "interrupted" in stderr and "written: nothing" in stderr and "Traceback" not in stderr
     assert str(out) in stderr  # named as untouched
     assert out.read_text() == "old trajectory\n" and summary.read_text() == "old summary\n"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.json", "t.csv"]  # no temp left
+    assert replay.read_text() == "old replay\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.html", "s.json", "t.csv"]  # no temp
 
 
 def test_an_interrupted_write_leaves_the_previous_file(tmp_path):
