@@ -13,9 +13,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_wheel_contains_robots_and_configs(tmp_path):
+    # (the pure-Python wheel: the kernel's build is not what this checks, and takes a minute)
     res = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w",
-                          str(tmp_path), str(ROOT)], capture_output=True, text=True,
-                         timeout=300)
+                          str(tmp_path), "-Ccmake.define.WBIK_KERNEL=OFF",
+                          f"-Cbuild-dir={tmp_path / 'build'}", str(ROOT)],
+                         capture_output=True, text=True, timeout=300)
     if res.returncode != 0 and "Could not find a version" in res.stderr:
         pytest.skip("no package index reachable to fetch the build backend")
     assert res.returncode == 0, res.stderr

@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from .configuration import Configuration
+from . import kernel
 from .constraints.contact import Contact, StepEndCheck
 from .errors import UnknownNameError, WbikError, number
 from .qp import INF, QP, ConstraintRows
@@ -91,6 +92,15 @@ class Stack:
         self.qp = QP(H=np.zeros((nv, nv)), g=np.zeros(nv), lb=np.zeros(nv), ub=np.zeros(nv),
                      A=A, b=b, rows=rows, diagonal={t.name: t.selection for t in diagonal})
         self._H_diag_view = self.qp.H.reshape(-1)[:: nv + 1]  # a view on H's diagonal
+        # The compiled kernel (wbik.kernel), when active, evaluates the tasks it knows, forms
+        # H and g and the box; the rest is evaluated here beside it.
+        robot = next((t.robot for t in self.tasks if hasattr(t, "robot")), None)
+        self.compiled: set[str] = set()  # names of the tasks the kernel evaluates
+        self._kernel = None if robot is None or robot.nv != nv else \
+            kernel.stack_kernel(self, robot.model)
+        self._python_dense = [d for d in self._dense if d[0].name not in self.compiled]
+        self._python_diagonal = [d for d in self._diagonal if d[0].name not in self.compiled]
+        self._python_bounds = self._kernel is None or not self._kernel.writes_bounds
 
     @property
     def priorities(self) -> list[int]:
@@ -116,15 +126,19 @@ class Stack:
     def bounds(self, conf: Configuration, dt: float, lb: np.ndarray, ub: np.ndarray) -> None:
         """lb <= dq <= ub from all constraints: rate boxes (cached per dt), then positions."""
         if dt != self._rate_dt:
-            self._rate_lb.fill(-INF)
-            self._rate_ub.fill(INF)
-            for c in self._rate:
-                c.bound(conf, dt, self._rate_lb, self._rate_ub)
-            self._rate_dt = dt
+            self._rates(conf, dt)
         np.copyto(lb, self._rate_lb)
         np.copyto(ub, self._rate_ub)
         for c in self._position:
             c.bound(conf, dt, lb, ub)
+
+    def _rates(self, conf: Configuration, dt: float) -> None:
+        """The rate box for this dt, kept until dt changes."""
+        self._rate_lb.fill(-INF)
+        self._rate_ub.fill(INF)
+        for c in self._rate:
+            c.bound(conf, dt, self._rate_lb, self._rate_ub)
+        self._rate_dt = dt
 
     @property
     def has_rows(self) -> bool:
@@ -206,23 +220,29 @@ class Stack:
         if conf.robot is not self._robot:
             self.check_robot(conf.robot)
         qp, self._dt = self.qp, dt
-        for task, J, e in self._dense:  # raw residuals and Jacobians, written in place ...
+        for task, J, e in self._python_dense:  # raw residuals and Jacobians, in place ...
             task.compute(conf, e, J)
-        A, b = qp.A, qp.b  # ... then scaled by sqrt(weight) (and the gain for b)
-        np.multiply(A, self._scale_rows, out=A)
-        np.multiply(b, self._scale_b, out=b)
-        for task, rows, scale in self._moving:
-            if task.feedforward is not None:  # a moving target: feed its velocity forward
-                b[rows] -= dt * scale * task.feedforward
-        np.dot(A.T, A, out=qp.H)  # np.dot: half the call cost of np.matmul on small arrays
-        np.dot(A.T, b, out=qp.g)
-        self._H_diag_view += self._h_diagonal
-        for task, e, scale, index in self._diagonal:
+        if self._kernel is not None:  # ... the compiled tasks' too, and all that follows
+            if dt != self._rate_dt:
+                self._rates(conf, dt)
+            self._kernel.build(conf, dt)
+        else:
+            A, b = qp.A, qp.b  # ... then scaled by sqrt(weight) (and the gain for b)
+            np.multiply(A, self._scale_rows, out=A)
+            np.multiply(b, self._scale_b, out=b)
+            for task, rows, scale in self._moving:
+                if task.feedforward is not None:  # a moving target: feed its velocity forward
+                    b[rows] -= dt * scale * task.feedforward
+            np.dot(A.T, A, out=qp.H)  # np.dot: half the call cost of np.matmul on small arrays
+            np.dot(A.T, b, out=qp.g)
+            self._H_diag_view += self._h_diagonal
+        for task, e, scale, index in self._python_diagonal:
             task.compute(conf, e, None)
             if task.feedforward is not None:
                 qp.g[index] += scale * e - task.weight * (1 - task.gain) * dt * task.feedforward
             else:
                 qp.g[index] += scale * e
-        self.bounds(conf, dt, qp.lb, qp.ub)
+        if self._python_bounds:
+            self.bounds(conf, dt, qp.lb, qp.ub)
         qp.constraints = self.constraint_rows(conf, dt)
         return qp

@@ -1,0 +1,99 @@
+"""The compiled kernel (wbik._kernel) and which path a Stack takes: compiled or Python.
+
+``pip install`` builds the kernel where a C++ compiler exists. It writes the rows of the
+tasks it knows (``COMPILED``) and forms H and g in one call per build, on the same Pinocchio
+model and data as the Python side. Every other task keeps its Python ``compute``, stacked beside
+the compiled rows. The Python path is the reference: it runs where the kernel is missing, was
+built against another pin version, or is switched off with the environment variable
+``WBIK_KERNEL=0`` (read when a Stack is built).
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+
+import numpy as np
+import pinocchio as pin
+
+from .constraints.limits import ConfigurationLimit
+from .tasks.com import ComTask
+from .tasks.damping import DampingTask
+from .tasks.frame import FrameTask
+from .tasks.orientation import OrientationTask
+from .tasks.position import PositionTask
+from .tasks.posture import PostureTask
+
+# Task classes whose rows the kernel writes (the exact class: a subclass may compute
+# otherwise); PostureTask and DampingTask (diagonal) and ConfigurationLimit are compiled too.
+COMPILED = {FrameTask: "pose", PositionTask: "position", OrientationTask: "orientation",
+            ComTask: "com"}
+
+
+def _load():
+    """The kernel module, or None and why not."""
+    try:
+        from . import _kernel
+    except ImportError as exc:
+        return None, f"not built ({exc}; a C++ compiler is needed at install)"
+    if _kernel.PIN_VERSION != pin.__version__:
+        return None, (f"built against pin {_kernel.PIN_VERSION}, pin {pin.__version__} is "
+                      "installed (reinstall wbik to rebuild it)")
+    return _kernel, ""
+
+
+_KERNEL, _MISSING = _load()
+_warned = False
+
+
+def status() -> str:
+    """Which path Stacks take, for ``wbik --version`` and reports."""
+    if _KERNEL is None:
+        return f"Python path: compiled kernel {_MISSING}"
+    if not _switched_on():
+        return "Python path: compiled kernel switched off (WBIK_KERNEL=0)"
+    return f"compiled kernel (pin {pin.__version__})"
+
+
+def _switched_on() -> bool:
+    return os.environ.get("WBIK_KERNEL", "1").strip().lower() not in ("0", "off", "false", "no")
+
+
+def active() -> bool:
+    """Whether a Stack built now uses the kernel; when it cannot, says why once per process."""
+    global _warned
+    if _KERNEL is None and not _warned:
+        warnings.warn(f"wbik runs on its Python path: its compiled kernel is {_MISSING}",
+                      stacklevel=3)
+        _warned = True
+    return _KERNEL is not None and _switched_on()
+
+
+def stack_kernel(stack, model):
+    """A StackKernel over the Stack's buffers, given the tasks and position limits it
+    compiles, or None when the kernel is off. The Stack evaluates the rest in Python: the
+    tasks whose ``compiled`` flag stays False, and the position box unless ``bounds``."""
+    if not active():
+        return None
+    qp = stack.qp
+    kernel = _KERNEL.StackKernel(model, qp.A, qp.b, qp.H, qp.g, stack._scale_rows[:, 0].copy(),
+                                 stack._scale_b, stack._h_diagonal, qp.lb, qp.ub,
+                                 stack._rate_lb, stack._rate_ub)
+    for task, rows in ((t, qp.rows[t.name]) for t, _, _ in stack._dense):
+        kind = COMPILED.get(type(task))
+        if kind is not None:
+            kernel.add(kind, task, getattr(task, "frame_id", 0), rows.start,
+                       getattr(task, "offset", np.zeros(3)), getattr(task, "axes", []))
+            stack.compiled.add(task.name)
+        kernel.add_feedforward(task, rows.start, np.sqrt(task.weight) * (1.0 - task.gain))
+    for task, e, scale, _ in stack._diagonal:
+        if type(task) in (PostureTask, DampingTask):
+            kernel.add_diagonal(type(task) is PostureTask, task, e, task.selection.tolist(),
+                                scale, task.weight * (1 - task.gain))
+            stack.compiled.add(task.name)
+    positions = stack._position
+    if positions and all(type(c) is ConfigurationLimit for c in positions):
+        for c in positions:  # (indices: arrays or slices)
+            kernel.add_position_limit(np.arange(stack.nv)[c.v_idx].tolist(),
+                                      np.arange(model.nq)[c.q_idx].tolist(), c.lower, c.upper)
+    return kernel

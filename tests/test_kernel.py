@@ -1,0 +1,172 @@
+"""The compiled kernel against the Python reference path: the same QP, the same runs.
+
+Every test builds the same stack twice, with the kernel (where it is built) and with it
+switched off (WBIK_KERNEL=0), and compares; the kernel's own status and fallback are checked
+too.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import wbik
+from wbik import kernel
+from wbik.config.build import build_setup
+from wbik.config.load import read_config
+from wbik.loop import run_setup
+from wbik.resources import data_dir
+
+from conftest import random_configuration
+
+needs_kernel = pytest.mark.skipif(kernel._KERNEL is None, reason=f"kernel {kernel._MISSING}")
+
+
+def on_path(monkeypatch, compiled: bool, make):
+    """make() with the kernel on or off; checks the path taken."""
+    monkeypatch.setenv("WBIK_KERNEL", "1" if compiled else "0")
+    return make()
+
+
+def every_task(robot, frames, rng):
+    """One task of each kind on the robot's frames, at random targets, with moving targets
+    (a feed-forward velocity) on some: the compiled kinds and a few Python-only ones."""
+    a, b, c = frames
+    tasks = [
+        wbik.FrameTask(robot, a, position_weight=[1, 2, 3], orientation_weight=0.5, gain=0.7),
+        wbik.PositionTask(robot, b, offset=(0.05, -0.02, 0.1), weight=2.0, name="point"),
+        wbik.OrientationTask(robot, c, weight=[3, 1, 2], gain=0.4, name="turn"),
+        wbik.ComTask(robot, weight=4.0, axes="xz"),
+        wbik.RelativeFrameTask(robot, a, c, name="relative"),  # Python-only, stacked beside
+        wbik.VectorTask(robot, b, [0, 0, 1], name="axis"),
+        wbik.PostureTask(robot, weight=1e-2),
+        wbik.DampingTask(robot, weight=1e-3),
+    ]
+    conf = wbik.Configuration(robot)
+    for t in tasks:
+        t.set_target_from_configuration(conf)
+    tasks[0].set_target(pin.SE3(pin.exp3(rng.normal(size=3)), rng.normal(size=3)))
+    tasks[1].set_target(rng.normal(size=3))
+    tasks[2].set_target(pin.exp3(rng.normal(size=3)))
+    tasks[3].set_target(rng.normal(size=3))
+    tasks[0].feedforward = rng.normal(size=6)
+    tasks[3].feedforward = rng.normal(size=2)
+    return tasks
+
+
+ROBOTS = {  # robot: frames for the pose, position and orientation tasks
+    "panda": ("panda_hand", "panda_link5", "panda_link7"),
+    "talos": ("gripper_left_base_link", "leg_right_sole_fix_joint", "torso_2_link"),
+    # continuous wheel joints and a planar base: nq != nv and unit-complex coordinates
+    "tiago": ("arm_tool_link", "wheel_left_link", "head_2_link"),
+}
+
+
+def load(name):
+    return wbik.load_robot(name, mobile_base=name == "tiago")
+
+
+@needs_kernel
+@pytest.mark.parametrize("name", sorted(ROBOTS))
+def test_the_kernels_qp_equals_the_python_qp(monkeypatch, name):
+    robot = load(name)
+    rng = np.random.default_rng(7)
+    qps = {}
+    for compiled in (True, False):
+        tasks = every_task(robot, ROBOTS[name], np.random.default_rng(1))
+        stack = on_path(monkeypatch, compiled, lambda: wbik.Stack(robot.nv, tasks))  # noqa: B023
+        assert (stack._kernel is not None) == compiled
+        conf = wbik.Configuration(robot)
+        qps[compiled] = []
+        for q in [random_configuration(robot, rng) for _ in range(5)]:
+            conf.update(q)
+            qp = stack.build(conf, 0.01)
+            qps[compiled].append([a.copy() for a in (qp.A, qp.b, qp.H, qp.g)])
+        rng = np.random.default_rng(7)  # the same configurations on the other path
+    for ours, reference in zip(qps[True], qps[False]):
+        for x, ref, what in zip(ours, reference, ("A", "b", "H", "g")):
+            scale = max(1.0, np.max(np.abs(ref)))
+            assert np.max(np.abs(x - ref)) <= 1e-12 * scale, (name, what)
+
+
+@needs_kernel
+def test_a_task_target_changed_in_place_is_read_at_each_build(monkeypatch, robots):
+    """The kernel reads the task's target at every build (no copy kept)."""
+    robot = robots("panda")
+    hand = wbik.FrameTask(robot, "panda_hand")
+    stack = on_path(monkeypatch, True, lambda: wbik.Stack(robot.nv, [hand]))
+    conf = wbik.Configuration(robot)
+    hand.set_target_from_configuration(conf)
+    assert np.allclose(stack.build(conf, 0.01).b, 0.0)
+    hand.target.translation = hand.target.translation + np.array([0.0, 0.0, 0.1])
+    e, _ = hand.evaluate(conf)
+    assert np.allclose(stack.build(conf, 0.01).b, e) and np.linalg.norm(e) > 0.05
+
+
+# Whole runs of example stacks on both paths: weighted, hierarchical, classical, moving
+# targets, collisions, contacts and the support polygon, point contacts, a mobile base (its
+# first 0.2 s: see below why not all of it).
+RUNS = {"talos_priorities.yaml": None, "panda_classical.yaml": None,
+        "ur5_task_interpolation.yaml": None, "panda_obstacle.yaml": None,
+        "talos_squat.yaml": None, "solo12_body.yaml": None, "tiago_base_reach.yaml": 0.2}
+
+
+def run_config(name, compiled, monkeypatch, duration=None, nudge=0.0):
+    """q per tick of an example stack on one path; ``nudge`` (rad or m) moves one start
+    coordinate."""
+    monkeypatch.setenv("WBIK_KERNEL", "1" if compiled else "0")
+    cfg, src = read_config(data_dir("configs") / name)
+    if duration is not None:
+        cfg.duration = duration
+    setup = build_setup(cfg, src)
+    assert (setup.solver.stack._kernel is not None) == compiled
+    if nudge:
+        q = setup.configuration.q.copy()
+        q[len(q) // 2] += nudge
+        setup.configuration.update(q)
+    return np.array(run_setup(setup).q)
+
+
+@needs_kernel
+@pytest.mark.parametrize("name", sorted(RUNS))
+def test_whole_runs_give_the_same_trajectory_on_both_paths(monkeypatch, name):
+    ours = run_config(name, True, monkeypatch, RUNS[name])
+    reference = run_config(name, False, monkeypatch, RUNS[name])
+    assert ours.shape == reference.shape and len(ours) > 10
+    assert np.max(np.abs(ours - reference)) <= 1e-10, name
+
+
+@needs_kernel
+def test_a_run_sensitive_to_round_off_departs_no_more_than_round_off_moves_it(monkeypatch):
+    """A redundant stack with a light posture (1e-5) amplifies any round-off: the Python
+    path itself ends millimetres away when one start coordinate moves by 1e-15 rad. There the
+    kernel (whose sums round differently from numpy's BLAS) stays within 1e-10 of the Python
+    path for the first ticks, and ends no further from it than that nudge moves the Python
+    path."""
+    name = "talos_dual_arm.yaml"
+    ours = run_config(name, True, monkeypatch)
+    reference = run_config(name, False, monkeypatch)
+    nudged = run_config(name, False, monkeypatch, nudge=1e-15)
+    sensitivity = np.max(np.abs(nudged - reference))
+    assert sensitivity > 1e-6  # (the premise: the run does amplify round-off)
+    assert np.max(np.abs(ours[:20] - reference[:20])) <= 1e-10
+    assert np.max(np.abs(ours - reference)) <= 10 * sensitivity
+
+
+def test_switched_off_the_python_path_runs_and_says_so(monkeypatch, robots):
+    robot = robots("panda")
+    monkeypatch.setenv("WBIK_KERNEL", "0")
+    assert not kernel.active()
+    assert kernel.status().startswith("Python path")
+    assert wbik.Stack(robot.nv, [wbik.FrameTask(robot, "panda_hand")])._kernel is None
+
+
+def test_a_kernel_built_against_another_pin_is_not_used(monkeypatch):
+    """A pin upgraded after the build: the kernel is refused with the reason (not loaded,
+    since Pinocchio's C++ types may have changed)."""
+    if kernel._KERNEL is None:
+        pytest.skip(f"kernel {kernel._MISSING}")
+    monkeypatch.setattr(pin, "__version__", "0.0.1")
+    module, why = kernel._load()
+    assert module is None and "built against pin" in why and "0.0.1" in why
