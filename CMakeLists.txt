@@ -41,7 +41,8 @@ find_library(WBIK_BOOST_PYTHON NAMES boost_python${WBIK_PY_VERSION}
 execute_process(COMMAND "${Python_EXECUTABLE}" -c "import pinocchio; print(pinocchio.__version__)"
                 OUTPUT_VARIABLE WBIK_PIN_VERSION OUTPUT_STRIP_TRAILING_WHITESPACE)
 
-nanobind_add_module(_kernel NB_STATIC src/kernel/kernel.cpp)
+# NOMINSIZE: nanobind would build the module with -Os, several times slower here
+nanobind_add_module(_kernel NB_STATIC NOMINSIZE NOSTRIP src/kernel/kernel.cpp)
 target_link_libraries(_kernel PRIVATE pinocchio::pinocchio_default "${WBIK_BOOST_PYTHON}")
 target_compile_definitions(_kernel PRIVATE WBIK_PIN_VERSION="${WBIK_PIN_VERSION}")
 # At run time Pinocchio's libraries are those of the installed pin wheel (already loaded by

@@ -11,6 +11,7 @@ ratio wbik / peer of the medians (per round and pooled) is what to read on a noi
     .venv/bin/python scripts/bench_tick.py --collisions          # collision scenarios vs Pink
 
     .venv/bin/python scripts/bench_tick.py talos talos_contacts  # hard contacts vs weighted feet
+    .venv/bin/python scripts/bench_tick.py --python-path         # compiled kernel vs Python path
 
 A scenario with a ``baseline`` (talos_contacts: the soles as hard surface contacts plus the
 support polygon, against talos's weighted feet) runs interleaved with it when both are asked
@@ -27,7 +28,9 @@ how to make it).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
 import subprocess
 import sys
 import time
@@ -43,10 +46,30 @@ import tick_scenarios as ts
 HERE = Path(__file__).resolve().parent
 
 
+@contextlib.contextmanager
+def kernel_switch(compiled: bool):
+    """wbik objects built inside take the compiled kernel or the Python path (WBIK_KERNEL)."""
+    old = os.environ.get("WBIK_KERNEL")
+    os.environ["WBIK_KERNEL"] = "1" if compiled else "0"
+    try:
+        yield
+    finally:
+        if old is None:
+            del os.environ["WBIK_KERNEL"]
+        else:
+            os.environ["WBIK_KERNEL"] = old
+
+
 class WbikTick:
     """A scenario set up in wbik through the Python API, stepped one tick at a time."""
 
-    def __init__(self, scenario_name: str, backend: str = "daqp", solver: str = "weighted"):
+    def __init__(self, scenario_name: str, backend: str = "daqp", solver: str = "weighted",
+                 compiled: bool = True):
+        """compiled=False: on wbik's Python path (its compiled kernel switched off)."""
+        with kernel_switch(compiled):
+            self._setup(scenario_name, backend, solver)
+
+    def _setup(self, scenario_name: str, backend: str, solver: str) -> None:
         sc = self.scenario = ts.SCENARIOS[scenario_name]
         robot = self.robot = wbik.load_robot(sc.robot, locked_joints=list(sc.locked_joints))
         self.q_start = ts.start_configuration(sc, robot.model, robot.postures["default"])
@@ -422,6 +445,8 @@ def run_group(group: list[str], args, placo_exe: str | None, pink_tick) -> None:
             benches[name, f"wbik+{b}"] = WbikTick(name, b)
         if args.hierarchical:
             benches[name, "wbik-hierarchical"] = WbikTick(name, args.backend[0], "hierarchical")
+        if args.python_path:
+            benches[name, "wbik-python"] = WbikTick(name, args.backend[0], compiled=False)
         if pink_tick is not None:
             if ts.SCENARIOS[name].contacts:  # Pink has no equality constraints
                 print(f"(Pink skipped on {name}: it has no hard contacts)")
@@ -537,6 +562,9 @@ def main() -> None:
     parser.add_argument("--pink-closest", type=int, default=20,
                         help="with --collisions: also Pink's barrier over the N closest pairs "
                         "(0: not)")
+    parser.add_argument("--python-path", action="store_true",
+                        help="also time wbik on its Python path (compiled kernel off) and the "
+                        "ratio of the compiled path to it")
     add_placo_options(parser)
     args = parser.parse_args()
     args.ticks_given = args.ticks is not None

@@ -7,6 +7,10 @@ too.
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -170,3 +174,18 @@ def test_a_kernel_built_against_another_pin_is_not_used(monkeypatch):
     monkeypatch.setattr(pin, "__version__", "0.0.1")
     module, why = kernel._load()
     assert module is None and "built against pin" in why and "0.0.1" in why
+
+
+@pytest.mark.parametrize("switch", ["1", "0"])
+def test_wbik_version_says_which_path_runs(switch):
+    env = {**os.environ, "WBIK_KERNEL": switch}
+    res = subprocess.run([sys.executable, "-m", "wbik", "--version"], capture_output=True,
+                         text=True, env=env, timeout=60)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.startswith("wbik 0.1.0 (")
+    if switch == "0":
+        assert "Python path: compiled kernel switched off (WBIK_KERNEL=0)" in res.stdout
+    elif kernel._KERNEL is not None:
+        assert f"compiled kernel (pin {pin.__version__})" in res.stdout
+    else:
+        assert "Python path" in res.stdout

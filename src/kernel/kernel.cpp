@@ -9,6 +9,7 @@
 
 #include <pinocchio/algorithm/center-of-mass.hpp>
 #include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/jacobian.hpp>
 #include <pinocchio/algorithm/joint-configuration.hpp>
 #include <pinocchio/spatial/explog.hpp>
 #include <pinocchio/spatial/skew.hpp>
@@ -18,6 +19,7 @@
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
 
+#include <algorithm>
 #include <string>
 #include <vector>
 
@@ -51,20 +53,24 @@ Values values(nb::handle obj, size_t size, const char *what) {
   return v;
 }
 
-enum class Kind { Pose, Position, Orientation, Com };
+enum class Kind { Python, Pose, Position, Orientation, Com };
 
-struct Compiled {  // a task whose rows the kernel writes
+// A dense task's rows of A and b. The kernel writes them itself for a compiled kind (else
+// the task's Python compute has), scales them and adds their share of H and g over the
+// columns their Jacobian can touch: the velocity coordinates of the joints that carry the
+// frame (all of them for the CoM and for Python tasks). A foot's 6 rows of TALOS touch 12
+// of its 38 columns: its share of H costs a tenth of a dense product.
+struct Block {
+  nb::object task;  // read each build: its target, its feedforward
+  Eigen::Index row, dim;
+  Eigen::VectorXd ff_scale;  // sqrt(weight) (1 - gain)
+  bool compiled;
   Kind kind;
-  nb::object task;  // read each build: its target
-  Eigen::Index frame, row;
-  Eigen::Vector3d offset;   // Position: the point in the frame's axes
-  std::vector<int> axes;    // Com: the world axes kept
-};
-
-struct Feedforward {  // every dense task: its target's velocity, when a motion sets one
-  nb::object task;
-  Eigen::Index row;
-  Eigen::VectorXd scale;  // sqrt(weight) (1 - gain)
+  Eigen::Index frame;
+  Eigen::Vector3d offset;        // Position: the point in the frame's axes
+  std::vector<int> axes;         // Com: the world axes kept
+  std::vector<Eigen::Index> support;  // increasing; empty: every column
+  Eigen::MatrixXd M, MtM;        // scratch: the rows on the support, and their product
 };
 
 struct Diagonal {  // a task whose Jacobian selects velocity coordinates (posture, damping)
@@ -101,22 +107,35 @@ class StackKernel {
     h_diagonal_ = Eigen::Map<const Eigen::VectorXd>(h_diagonal.data(), nv_);
   }
 
-  void add(const std::string &kind, nb::object task, Eigen::Index frame, Eigen::Index row,
-           Values offset, std::vector<int> axes) {
-    Compiled c{Kind::Pose, task, frame, row, Eigen::Vector3d::Zero(), axes};
-    Eigen::Index dim = 0;
-    if (kind == "pose") c.kind = Kind::Pose, dim = 6;
-    else if (kind == "position") c.kind = Kind::Position, dim = 3;
-    else if (kind == "orientation") c.kind = Kind::Orientation, dim = 3;
-    else if (kind == "com") c.kind = Kind::Com, dim = Eigen::Index(axes.size());
+  // A dense task at rows [row, row + dim): kind "pose", "position", "orientation", "com",
+  // or "" when its Python compute writes the raw rows before each build.
+  void add_task(nb::object task, Eigen::Index row, Values ff_scale, const std::string &kind,
+                Eigen::Index frame, Values offset, std::vector<int> axes) {
+    Block k{task, row, Eigen::Index(ff_scale.size()),
+            Eigen::Map<const Eigen::VectorXd>(ff_scale.data(), ff_scale.size()), true,
+            Kind::Python, frame, Eigen::Vector3d::Zero(), axes, {}, {}, {}};
+    Eigen::Index dim = k.dim;
+    if (kind.empty()) k.compiled = false;
+    else if (kind == "pose") k.kind = Kind::Pose, dim = 6;
+    else if (kind == "position") k.kind = Kind::Position, dim = 3;
+    else if (kind == "orientation") k.kind = Kind::Orientation, dim = 3;
+    else if (kind == "com") k.kind = Kind::Com, dim = Eigen::Index(axes.size());
     else throw nb::value_error(("unknown compiled task kind " + kind).c_str());
-    if (c.kind != Kind::Com && (frame < 0 || frame >= Eigen::Index(model_->nframes)))
-      throw nb::value_error("frame index out of range");
+    if (dim != k.dim) throw nb::value_error("a task's feed-forward scale has the wrong size");
+    if (row < 0 || row + dim > m_) throw nb::value_error("task rows out of range");
     for (int a : axes)
       if (a < 0 || a > 2) throw nb::value_error("CoM axes are 0, 1, 2");
-    if (row < 0 || row + dim > m_) throw nb::value_error("task rows out of range");
-    if (offset.size() == 3) c.offset = Eigen::Map<const Eigen::Vector3d>(offset.data());
-    compiled_.push_back(std::move(c));
+    if (offset.size() == 3) k.offset = Eigen::Map<const Eigen::Vector3d>(offset.data());
+    if (k.kind == Kind::Pose || k.kind == Kind::Position || k.kind == Kind::Orientation) {
+      if (frame < 0 || frame >= Eigen::Index(model_->nframes))
+        throw nb::value_error("frame index out of range");
+      for (pinocchio::JointIndex j : model_->supports[model_->frames[frame].parentJoint])
+        for (int i = 0; i < model_->nvs[j]; ++i) k.support.push_back(model_->idx_vs[j] + i);
+      std::sort(k.support.begin(), k.support.end());
+      k.M.resize(dim, Eigen::Index(k.support.size()));
+      k.MtM.resize(Eigen::Index(k.support.size()), Eigen::Index(k.support.size()));
+    }
+    blocks_.push_back(std::move(k));
   }
 
   void add_diagonal(bool posture, nb::object task, Buffer e, std::vector<Eigen::Index> selection,
@@ -146,13 +165,6 @@ class StackKernel {
 
   bool writes_bounds() const { return bounds_; }
 
-  void add_feedforward(nb::object task, Eigen::Index row, Values scale) {
-    if (row < 0 || row + Eigen::Index(scale.size()) > m_)
-      throw nb::value_error("task rows out of range");
-    feedforward_.push_back(
-        {task, row, Eigen::Map<const Eigen::VectorXd>(scale.data(), scale.size())});
-  }
-
   // Rows of the compiled tasks at conf's kinematics (raw: e and J), then for all rows:
   // A <- sqrt(W) A, b <- sqrt(W) gain e - dt sqrt(W) (1 - gain) v*, H = A^T A + diag, g = A^T b;
   // then the compiled diagonal tasks' share of g, and the box when its limits were added.
@@ -169,21 +181,27 @@ class StackKernel {
     Data &data = wrapped<Data>(conf.attr("data"), "a pin.Data");
     RowMap A(A_buf_.data(), m_, nv_);
     VectorMap b(b_buf_.data(), m_);
-    for (const Compiled &c : compiled_) write_rows(c, conf, data, A, b);
-    A.array().colwise() *= scale_rows_.array();
-    b.array() *= scale_b_.array();
-    for (const Feedforward &f : feedforward_) {
-      nb::object v = f.task.attr("feedforward");
-      if (v.is_none()) continue;
-      Values ff = values(v, size_t(f.scale.size()), "a task's feedforward");
-      b.segment(f.row, f.scale.size()).array() -=
-          (dt * f.scale.array()) * Eigen::Map<const Eigen::ArrayXd>(ff.data(), ff.size());
-    }
     RowMap H(H_buf_.data(), nv_, nv_);
-    H.noalias() = A.transpose() * A;
-    H.diagonal() += h_diagonal_;
     VectorMap g(g_buf_.data(), nv_);
-    g.noalias() = A.transpose() * b;
+    H.setZero();
+    g.setZero();
+    for (Block &k : blocks_) {
+      if (k.compiled) write_rows(k, conf, data, A, b);
+      for (Eigen::Index i = k.row; i < k.row + k.dim; ++i) {
+        A.row(i) *= scale_rows_[i];
+        b[i] *= scale_b_[i];
+      }
+      nb::object v = k.task.attr("feedforward");
+      if (!v.is_none()) {  // a moving target: feed its velocity forward
+        Values ff = values(v, size_t(k.dim), "a task's feedforward");
+        b.segment(k.row, k.dim).array() -=
+            (dt * k.ff_scale.array()) * Eigen::Map<const Eigen::ArrayXd>(ff.data(), k.dim);
+      }
+      add_share(k, A, b, H, g);
+    }
+    for (Eigen::Index i = 0; i < nv_; ++i)  // H's upper triangle from its lower one
+      for (Eigen::Index j = i + 1; j < nv_; ++j) H(i, j) = H(j, i);
+    H.diagonal() += h_diagonal_;
     if (diagonal_.empty() && !bounds_) return;
     Values q = values(conf.attr("q"), size_t(model_->nq), "q");
     const Eigen::Map<const Eigen::VectorXd> qv(q.data(), model_->nq);
@@ -192,7 +210,25 @@ class StackKernel {
   }
 
  private:
-  void write_rows(const Compiled &c, nb::handle conf, Data &data, RowMap &A, VectorMap &b) {
+  // H's lower triangle += A_k^T A_k, g += A_k^T b_k, over the block's support.
+  void add_share(Block &k, const RowMap &A, const VectorMap &b, RowMap &H, VectorMap &g) {
+    const auto rows = A.middleRows(k.row, k.dim);
+    const auto bk = b.segment(k.row, k.dim);
+    if (k.support.empty()) {
+      H.selfadjointView<Eigen::Lower>().rankUpdate(rows.transpose());
+      g.noalias() += rows.transpose() * bk;
+      return;
+    }
+    const Eigen::Index s = Eigen::Index(k.support.size());
+    for (Eigen::Index j = 0; j < s; ++j) k.M.col(j) = rows.col(k.support[j]);
+    k.MtM.noalias() = k.M.transpose().lazyProduct(k.M);
+    for (Eigen::Index a = 0; a < s; ++a) {
+      for (Eigen::Index c = 0; c <= a; ++c) H(k.support[a], k.support[c]) += k.MtM(a, c);
+      g[k.support[a]] += k.M.col(a).dot(bk);
+    }
+  }
+
+  void write_rows(const Block &c, nb::handle conf, Data &data, RowMap &A, VectorMap &b) {
     switch (c.kind) {
       case Kind::Pose: {  // e = log6(T*^-1 T_F), J = Jlog6 J_F^local
         const auto &target = wrapped<pinocchio::SE3>(c.task.attr("target"), "an SE3 target");
@@ -200,7 +236,8 @@ class StackKernel {
         b.segment<6>(c.row) = pinocchio::log6(error).toVector();
         pinocchio::Jlog6(error, Jlog6_);
         frame_jacobian(c.frame, data, pinocchio::LOCAL);
-        A.middleRows(c.row, 6).noalias() = Jlog6_ * J6_;
+        for (Eigen::Index j : c.support)  // (the other columns are zero, and stay so)
+          A.col(j).segment<6>(c.row).noalias() = Jlog6_ * J6_.col(j);
         break;
       }
       case Kind::Orientation: {  // e = log3(R*^T R_F), J = Jlog3 J_F^local[3:]
@@ -211,7 +248,8 @@ class StackKernel {
         Eigen::Matrix3d Jlog3;
         pinocchio::Jlog3(error, Jlog3);
         frame_jacobian(c.frame, data, pinocchio::LOCAL);
-        A.middleRows(c.row, 3).noalias() = Jlog3 * J6_.bottomRows<3>();
+        for (Eigen::Index j : c.support)
+          A.col(j).segment<3>(c.row).noalias() = Jlog3 * J6_.col(j).tail<3>();
         break;
       }
       case Kind::Position: {  // e = p + R v - p*, J = J_lin - [R v]_x J_ang (world axes)
@@ -221,10 +259,14 @@ class StackKernel {
         b.segment<3>(c.row) =
             pose.translation() + lever - Eigen::Map<const Eigen::Vector3d>(t.data());
         frame_jacobian(c.frame, data, pinocchio::LOCAL_WORLD_ALIGNED);
-        A.middleRows(c.row, 3) = J6_.topRows<3>();
-        A.middleRows(c.row, 3).noalias() -= pinocchio::skew(lever) * J6_.bottomRows<3>();
+        const Eigen::Matrix3d lever_x = pinocchio::skew(lever);
+        for (Eigen::Index j : c.support)
+          A.col(j).segment<3>(c.row).noalias() =
+              J6_.col(j).head<3>() - lever_x * J6_.col(j).tail<3>();
         break;
       }
+      case Kind::Python:
+        break;
       case Kind::Com: {  // e = (c - c*)[axes], J = J_com[axes] (world axes)
         if (!nb::cast<bool>(conf.attr("_com_ready"))) {
           pinocchio::jacobianCenterOfMass(*model_, data, false);
@@ -298,8 +340,7 @@ class StackKernel {
   Values rate_lb_, rate_ub_;  // the Stack's rate box, refreshed by it when dt changes
   Eigen::Index m_, nv_;
   Eigen::VectorXd scale_rows_, scale_b_, h_diagonal_;
-  std::vector<Compiled> compiled_;
-  std::vector<Feedforward> feedforward_;
+  std::vector<Block> blocks_;
   std::vector<Diagonal> diagonal_;
   std::vector<PositionLimit> limits_;
   bool bounds_ = false;
@@ -308,11 +349,86 @@ class StackKernel {
   Eigen::VectorXd difference_;
 };
 
+// q (+) v on the manifold, each limited joint kept no further outside its range than it was
+// (Configuration.integrate), then the kinematics pass: all joint Jacobians and the frames
+// (`frames`, or all when empty), into the Configuration's data.
+class Integrator {
+ public:
+  Integrator(nb::object model, nb::object data, std::vector<Eigen::Index> limited,
+             Values lower, Values upper, std::vector<Eigen::Index> frames)
+      : model_obj_(model), data_obj_(data), model_(wrapped<Model>(model, "a pin.Model")),
+        data_(wrapped<Data>(data, "a pin.Data")), limited_(std::move(limited)),
+        frames_(std::move(frames)) {
+    if (lower.size() != limited_.size() || upper.size() != limited_.size())
+      throw nb::value_error("Integrator: limits of inconsistent sizes");
+    for (Eigen::Index k : limited_)
+      if (k < 0 || k >= model_.nq) throw nb::value_error("Integrator: index out of range");
+    for (Eigen::Index f : frames_)
+      if (f < 0 || f >= Eigen::Index(model_.nframes))
+        throw nb::value_error("Integrator: frame out of range");
+    lower_ = Eigen::Map<const Eigen::VectorXd>(lower.data(), lower.size());
+    upper_ = Eigen::Map<const Eigen::VectorXd>(upper.data(), upper.size());
+  }
+
+  // A new q array, or None when q (+) v is not finite (then nothing is changed).
+  nb::object operator()(Values q, Values v) {
+    if (q.size() != size_t(model_.nq) || v.size() != size_t(model_.nv))
+      throw nb::value_error("Integrator: q or v of the wrong size");
+    const Eigen::Map<const Eigen::VectorXd> q0(q.data(), model_.nq);
+    double *out = new double[model_.nq];
+    nb::capsule owner(out, [](void *p) noexcept { delete[] static_cast<double *>(p); });
+    Eigen::Map<Eigen::VectorXd> q1(out, model_.nq);
+    pinocchio::integrate(model_, q0, Eigen::Map<const Eigen::VectorXd>(v.data(), model_.nv), q1);
+    if (!std::isfinite(q1.squaredNorm())) return nb::none();
+    for (size_t i = 0; i < limited_.size(); ++i) {
+      const Eigen::Index k = limited_[i];
+      const double old = q0[k];
+      q1[k] = std::min(std::max(q1[k], std::min(lower_[i], old)), std::max(upper_[i], old));
+    }
+    pinocchio::computeJointJacobians(model_, data_, q1);
+    if (frames_.empty()) {
+      pinocchio::updateFramePlacements(model_, data_);
+    } else {
+      for (Eigen::Index f : frames_)
+        pinocchio::updateFramePlacement(model_, data_, pinocchio::FrameIndex(f));
+    }
+    const size_t shape[1] = {size_t(model_.nq)};
+    return nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<1>>(out, 1, shape, owner));
+  }
+
+ private:
+  nb::object model_obj_, data_obj_;  // kept alive
+  const Model &model_;
+  Data &data_;
+  std::vector<Eigen::Index> limited_, frames_;
+  Eigen::VectorXd lower_, upper_;
+};
+
+// out = x clipped into [lb, ub]; false (out untouched) when x holds NaN or infinity.
+bool clip(Values x, Values lb, Values ub, Buffer out) {
+  const size_t n = x.size();
+  if (lb.size() != n || ub.size() != n || out.size() != n)
+    throw nb::value_error("clip: arrays of inconsistent sizes");
+  const double *xs = x.data(), *l = lb.data(), *u = ub.data();
+  for (size_t i = 0; i < n; ++i)
+    if (!std::isfinite(xs[i])) return false;
+  double *o = out.data();
+  for (size_t i = 0; i < n; ++i) o[i] = std::min(std::max(xs[i], l[i]), u[i]);
+  return true;
+}
+
 }  // namespace
 
 NB_MODULE(_kernel, m) {
   m.doc() = "wbik's compiled kernel: a Stack's compiled task rows and its QP, one call per build";
   m.attr("PIN_VERSION") = WBIK_PIN_VERSION;
+  m.def("clip", &clip, nb::arg("x"), nb::arg("lb"), nb::arg("ub"), nb::arg("out"));
+  nb::class_<Integrator>(m, "Integrator")
+      .def(nb::init<nb::object, nb::object, std::vector<Eigen::Index>, Values, Values,
+                    std::vector<Eigen::Index>>(),
+           nb::arg("model"), nb::arg("data"), nb::arg("limited"), nb::arg("lower"),
+           nb::arg("upper"), nb::arg("frames"))
+      .def("__call__", &Integrator::operator(), nb::arg("q"), nb::arg("v"));
   nb::class_<StackKernel>(m, "StackKernel")
       .def(nb::init<nb::object, Buffer, Buffer, Buffer, Buffer, Values, Values, Values, Buffer,
                     Buffer, Values, Values>(),
@@ -323,10 +439,9 @@ NB_MODULE(_kernel, m) {
            nb::arg("e"), nb::arg("selection"), nb::arg("scale"), nb::arg("ff_scale"))
       .def("add_position_limit", &StackKernel::add_position_limit, nb::arg("v"), nb::arg("q"),
            nb::arg("lower"), nb::arg("upper"))
-      .def("add", &StackKernel::add, nb::arg("kind"), nb::arg("task"), nb::arg("frame"),
-           nb::arg("row"), nb::arg("offset"), nb::arg("axes"))
-      .def("add_feedforward", &StackKernel::add_feedforward, nb::arg("task"), nb::arg("row"),
-           nb::arg("scale"))
+      .def("add_task", &StackKernel::add_task, nb::arg("task"), nb::arg("row"),
+           nb::arg("ff_scale"), nb::arg("kind"), nb::arg("frame"), nb::arg("offset"),
+           nb::arg("axes"))
       .def("build", &StackKernel::build, nb::arg("conf"), nb::arg("dt"))
       .def_prop_ro("writes_bounds", &StackKernel::writes_bounds);
 }

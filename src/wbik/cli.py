@@ -38,8 +38,20 @@ def _user_errors(fn):
     return wrapper
 
 
+def _version(ctx, _param, value):
+    if not value or ctx.resilient_parsing:
+        return
+    from importlib.metadata import version
+
+    from . import kernel
+
+    click.echo(f"wbik {version('wbik')} ({kernel.status()})")
+    ctx.exit()
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(package_name="wbik")
+@click.option("--version", is_flag=True, expose_value=False, is_eager=True, callback=_version,
+              help="Show the version and the path ticks take (compiled kernel or Python).")
 def main():
     """Whole-body inverse kinematics: run YAML task stacks on real robots.
 

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pinocchio as pin
 
+from . import kernel
 from .errors import WbikError, array, number, shorten
 from .robot import Robot
 
@@ -38,6 +39,9 @@ class Configuration:
         self.oMf = self.data.oMf  # the frame placements (a view kept: each lookup costs)
         self._frames = None if frames is None else sorted(set(frames))
         self._limited = robot.limited_q_index if len(robot.limited_q) else None
+        # the compiled kernel's integration and kinematics pass (wbik.kernel), if active
+        self._integrate = kernel.integrator(
+            self, np.arange(self.model.nq)[robot.limited_q_index].tolist(), self._frames or [])
         # a number unique to each kinematics pass (of any Configuration): caches of
         # q-dependent results key on it
         self.stamp = 0
@@ -109,6 +113,14 @@ class Configuration:
         last rounding ulp of a step that stops exactly on a limit. A step that is not nv
         finite numbers, or one that would carry q to infinity, is a WbikError (q unchanged).
         """
+        if self._integrate is not None and type(dt) is float and dt == 1.0 and \
+                isinstance(v, np.ndarray) and v.dtype is _FLOAT and v.shape == self._nv:
+            q_new = self._integrate(self.q, v)
+            if q_new is not None:  # (else: not finite, the checks below say why)
+                self.q = q_new
+                self._com_ready = False
+                self.stamp = next(_PASSES)
+                return self.q
         if type(dt) is not float or dt != 1.0:
             dt = number(dt, "integrate's dt")
         if not (isinstance(v, np.ndarray) and v.dtype is _FLOAT and v.shape == self._nv):

@@ -16,17 +16,13 @@ import warnings
 import numpy as np
 import pinocchio as pin
 
-from .constraints.limits import ConfigurationLimit
-from .tasks.com import ComTask
-from .tasks.damping import DampingTask
-from .tasks.frame import FrameTask
-from .tasks.orientation import OrientationTask
-from .tasks.position import PositionTask
-from .tasks.posture import PostureTask
 
-# Task classes whose rows the kernel writes (the exact class: a subclass may compute
-# otherwise); PostureTask and DampingTask (diagonal) and ConfigurationLimit are compiled too.
-COMPILED = {FrameTask: "pose", PositionTask: "position", OrientationTask: "orientation",
+def compiled_kinds() -> dict:
+    """The task classes whose rows the kernel writes, by kind (the exact class: a subclass
+    may compute otherwise). PostureTask, DampingTask and ConfigurationLimit are compiled too."""
+    from .tasks import ComTask, FrameTask, OrientationTask, PositionTask
+
+    return {FrameTask: "pose", PositionTask: "position", OrientationTask: "orientation",
             ComTask: "com"}
 
 
@@ -69,23 +65,49 @@ def active() -> bool:
     return _KERNEL is not None and _switched_on()
 
 
+def integrator(conf, limited, frames):
+    """The kernel's integration for a Configuration built now (q (+) v, the limits' clamp and
+    the kinematics pass in one call: ``integrator(q, v)``), or None on the Python path."""
+    if not active():
+        return None
+    robot = conf.robot
+    return _KERNEL.Integrator(conf.model, conf.data, limited, robot.lower, robot.upper, frames)
+
+
+def clipper():
+    """``clip(x, lb, ub, out) -> bool``: out = x clipped into the box, False when x is not
+    finite; the kernel's when active, else numpy's."""
+    return _KERNEL.clip if active() else _clip
+
+
+def _clip(x, lb, ub, out) -> bool:
+    if x is None or not np.isfinite(x.sum()):
+        return False
+    np.minimum(np.maximum(x, lb, out=out), ub, out=out)
+    return True
+
+
 def stack_kernel(stack, model):
     """A StackKernel over the Stack's buffers, given the tasks and position limits it
     compiles, or None when the kernel is off. The Stack evaluates the rest in Python: the
     tasks whose ``compiled`` flag stays False, and the position box unless ``bounds``."""
     if not active():
         return None
+    from .constraints.limits import ConfigurationLimit
+    from .tasks import DampingTask, PostureTask
+
+    kinds = compiled_kinds()
     qp = stack.qp
     kernel = _KERNEL.StackKernel(model, qp.A, qp.b, qp.H, qp.g, stack._scale_rows[:, 0].copy(),
                                  stack._scale_b, stack._h_diagonal, qp.lb, qp.ub,
                                  stack._rate_lb, stack._rate_ub)
     for task, rows in ((t, qp.rows[t.name]) for t, _, _ in stack._dense):
-        kind = COMPILED.get(type(task))
-        if kind is not None:
-            kernel.add(kind, task, getattr(task, "frame_id", 0), rows.start,
-                       getattr(task, "offset", np.zeros(3)), getattr(task, "axes", []))
+        kind = kinds.get(type(task), "")
+        kernel.add_task(task, rows.start, np.sqrt(task.weight) * (1.0 - task.gain), kind,
+                        getattr(task, "frame_id", 0), getattr(task, "offset", np.zeros(3)),
+                        getattr(task, "axes", []))
+        if kind:
             stack.compiled.add(task.name)
-        kernel.add_feedforward(task, rows.start, np.sqrt(task.weight) * (1.0 - task.gain))
     for task, e, scale, _ in stack._diagonal:
         if type(task) in (PostureTask, DampingTask):
             kernel.add_diagonal(type(task) is PostureTask, task, e, task.selection.tolist(),

@@ -6,11 +6,12 @@ import time
 
 import numpy as np
 
+from .. import kernel
 from ..configuration import Configuration
 from ..errors import number
 from ..stack import Stack
 from .backends import make_backend
-from .elastic import finite, solve_constrained
+from .elastic import solve_constrained
 from .report import LevelReport, StepReport, active_bounds
 
 DEFAULT_BACKEND = "daqp"
@@ -36,10 +37,14 @@ class WeightedSolver:
         self.report = StepReport()
         self.failures = 0
         self._dq = np.zeros(stack.nv)
+        self._clip = kernel.clipper()
+        self._dt = None  # the last dt checked
 
     def solve(self, conf: Configuration, dt: float) -> np.ndarray:
         """The step dq (tangent space, length nv) for one tick of length dt."""
-        check_dt(dt)
+        if dt is not self._dt:  # (the same float object every tick: checked once)
+            check_dt(dt)
+            self._dt = dt
         t0 = time.perf_counter()
         qp = self.stack.build(conf, dt)
         report = self.report
@@ -56,9 +61,10 @@ class WeightedSolver:
                                            qp.constraints)
             status = "solved" if x is not None else "failed: infeasible hard constraints"
         report.relaxed = relaxed
-        if finite(x):
-            # Solver tolerances let x creep ~1e-6 past a bound: project onto the box.
-            self._dq = np.minimum(np.maximum(x, qp.lb), qp.ub)
+        dq = np.empty(self.stack.nv)
+        # Solver tolerances let x creep ~1e-6 past a bound: project onto the box.
+        if x is not None and self._clip(x, qp.lb, qp.ub, dq):
+            self._dq = dq
             report.ok, report.status = True, "relaxed" if relaxed else "solved"
             if qp.constraints is not None:
                 self._dq, report.step_fraction = self.stack.finish_step(conf, self._dq,
