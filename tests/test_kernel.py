@@ -108,6 +108,47 @@ def test_a_task_target_changed_in_place_is_read_at_each_build(monkeypatch, robot
     assert np.allclose(stack.build(conf, 0.01).b, e) and np.linalg.norm(e) > 0.05
 
 
+@needs_kernel
+@pytest.mark.parametrize("name", sorted(ROBOTS))
+def test_converged_ik_evaluates_the_same_rows_on_both_paths(monkeypatch, name):
+    """IKSolver's evaluation at an iterate (the kinematics pass and every target's raw
+    residual and Jacobian) on both paths, compiled targets and a Python-only one together."""
+    robot = load(name)
+    rows = {}
+    for compiled in (True, False):
+        tasks = [t for t in every_task(robot, ROBOTS[name], np.random.default_rng(1))
+                 if t.selection is None]  # (IK's targets: no posture or damping)
+        solver = on_path(monkeypatch, compiled, lambda: wbik.IKSolver(robot, tasks))  # noqa: B023
+        residual = solver._buffers[0]
+        assert (residual.rows is not None) == compiled
+        rng = np.random.default_rng(3)
+        rows[compiled] = []
+        for _ in range(5):
+            residual.evaluate(solver.conf, random_configuration(robot, rng))
+            rows[compiled].append((residual.e.copy(), residual.J.copy(), residual.cost))
+    for (e, J, cost), (e_ref, J_ref, cost_ref) in zip(rows[True], rows[False]):
+        assert np.max(np.abs(e - e_ref)) <= 1e-12 * max(1.0, np.max(np.abs(e_ref)))
+        assert np.max(np.abs(J - J_ref)) <= 1e-12 * max(1.0, np.max(np.abs(J_ref)))
+        assert abs(cost - cost_ref) <= 1e-12 * max(1.0, cost_ref)
+
+
+@needs_kernel
+def test_converged_ik_solves_alike_on_both_paths(monkeypatch, robots):
+    """The same targets and seeds (numerical path): the same solutions."""
+    robot = robots("panda")
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        q_goal = random_configuration(robot, rng)
+        goal = wbik.Configuration(robot, q_goal).frame_pose(robot.frame_id("panda_hand"))
+        results = []
+        for compiled in (True, False):
+            monkeypatch.setenv("WBIK_KERNEL", "1" if compiled else "0")
+            results.append(wbik.solve_ik(robot, {"panda_hand": goal}, analytic=False,
+                                         time_budget=1.0, seed=1))
+        assert results[0].converged and results[1].converged
+        assert np.max(np.abs(results[0].q - results[1].q)) <= 1e-9
+
+
 # Whole runs of example stacks on both paths: weighted, hierarchical, classical, moving
 # targets, collisions, contacts and the support polygon, point contacts, a mobile base (its
 # first 0.2 s: see below why not all of it).

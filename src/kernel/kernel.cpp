@@ -86,25 +86,16 @@ struct PositionLimit {  // lower - q <= dq <= upper - q on the limited joints, i
   Eigen::VectorXd lower, upper;
 };
 
-class StackKernel {
+// The residual and Jacobian rows of the compiled tasks, raw (e, J), into A and b (numpy
+// buffers of the caller): what converged IK evaluates at each iterate, and what a Stack's
+// build starts from.
+class TaskRows {
  public:
-  StackKernel(nb::object model, Buffer A, Buffer b, Buffer H, Buffer g, Values scale_rows,
-              Values scale_b, Values h_diagonal, Buffer lb, Buffer ub, Values rate_lb,
-              Values rate_ub)
+  TaskRows(nb::object model, Buffer A, Buffer b)
       : model_obj_(model), model_(&wrapped<Model>(model, "a pin.Model")), A_buf_(A), b_buf_(b),
-        H_buf_(H), g_buf_(g), lb_buf_(lb), ub_buf_(ub), rate_lb_(rate_lb), rate_ub_(rate_ub),
-        m_(A.ndim() == 2 ? A.shape(0) : 0), nv_(model_->nv), J6_(6, model_->nv),
-        Jlog6_(6, 6), difference_(model_->nv) {
-    if (A.ndim() != 2 || A.shape(1) != size_t(nv_) || b.size() != size_t(m_) ||
-        H.size() != size_t(nv_ * nv_) || g.size() != size_t(nv_) || lb.size() != size_t(nv_) ||
-        ub.size() != size_t(nv_) || rate_lb.size() != size_t(nv_) ||
-        rate_ub.size() != size_t(nv_) ||
-        scale_rows.size() != size_t(m_) || scale_b.size() != size_t(m_) ||
-        h_diagonal.size() != size_t(nv_))
-      throw nb::value_error("StackKernel: buffers of inconsistent shapes");
-    scale_rows_ = Eigen::Map<const Eigen::VectorXd>(scale_rows.data(), m_);
-    scale_b_ = Eigen::Map<const Eigen::VectorXd>(scale_b.data(), m_);
-    h_diagonal_ = Eigen::Map<const Eigen::VectorXd>(h_diagonal.data(), nv_);
+        m_(A.ndim() == 2 ? A.shape(0) : 0), nv_(model_->nv), J6_(6, model_->nv) {
+    if (A.ndim() != 2 || A.shape(1) != size_t(nv_) || b.size() != size_t(m_))
+      throw nb::value_error("TaskRows: buffers of inconsistent shapes");
   }
 
   // A dense task at rows [row, row + dim): kind "pose", "position", "orientation", "com",
@@ -138,94 +129,40 @@ class StackKernel {
     blocks_.push_back(std::move(k));
   }
 
-  void add_diagonal(bool posture, nb::object task, Buffer e, std::vector<Eigen::Index> selection,
-                    Values scale, Values ff_scale) {
-    const size_t dim = selection.size();
-    if (e.size() != dim || scale.size() != dim || ff_scale.size() != dim)
-      throw nb::value_error("a diagonal task's buffers of inconsistent sizes");
-    check_indices(selection, nv_, "velocity");
-    diagonal_.push_back({posture, task, e, std::move(selection),
-                         Eigen::Map<const Eigen::VectorXd>(scale.data(), dim),
-                         Eigen::Map<const Eigen::VectorXd>(ff_scale.data(), dim)});
+  // The kinematics pass at conf.q (all joint Jacobians, then `frames`, or all frames when
+  // empty) and the raw rows of the compiled tasks: one iterate of converged IK.
+  void evaluate(nb::handle conf, std::vector<Eigen::Index> frames) {
+    Data &data = use(conf);
+    Values q = values(conf.attr("q"), size_t(model_->nq), "q");
+    pinocchio::computeJointJacobians(*model_, data, Eigen::Map<const Eigen::VectorXd>(q.data(),
+                                                                                 model_->nq));
+    if (frames.empty()) {
+      pinocchio::updateFramePlacements(*model_, data);
+    } else {
+      for (Eigen::Index f : frames) {
+        if (f < 0 || f >= Eigen::Index(model_->nframes))
+          throw nb::value_error("frame index out of range");
+        pinocchio::updateFramePlacement(*model_, data, pinocchio::FrameIndex(f));
+      }
+    }
+    RowMap A(A_buf_.data(), m_, nv_);
+    VectorMap b(b_buf_.data(), m_);
+    for (Block &k : blocks_)
+      if (k.compiled) write_rows(k, conf, data, A, b);
   }
 
-  // The position box is written by the kernel once one is added (else left to the caller).
-  void add_position_limit(std::vector<Eigen::Index> v, std::vector<Eigen::Index> q,
-                          Values lower, Values upper) {
-    const size_t n = v.size();
-    if (q.size() != n || lower.size() != n || upper.size() != n)
-      throw nb::value_error("a position limit's arrays of inconsistent sizes");
-    check_indices(v, nv_, "velocity");
-    check_indices(q, model_->nq, "configuration");
-    limits_.push_back({std::move(v), std::move(q),
-                       Eigen::Map<const Eigen::VectorXd>(lower.data(), n),
-                       Eigen::Map<const Eigen::VectorXd>(upper.data(), n)});
-    bounds_ = true;
-  }
-
-  bool writes_bounds() const { return bounds_; }
-
-  // Rows of the compiled tasks at conf's kinematics (raw: e and J), then for all rows:
-  // A <- sqrt(W) A, b <- sqrt(W) gain e - dt sqrt(W) (1 - gain) v*, H = A^T A + diag, g = A^T b;
-  // then the compiled diagonal tasks' share of g, and the box when its limits were added.
-  void build(nb::handle conf, double dt) {
-    // conf's own model and data (the tasks' robot may be another one loaded alike)
+ protected:
+  // conf's own model (the tasks' robot may be another one loaded alike) and data
+  Data &use(nb::handle conf) {
     nb::object model = conf.attr("model");
     if (!model.is(model_obj_)) {
       const Model &other = wrapped<Model>(model, "a pin.Model");
       if (other.nv != model_->nv || other.nq != model_->nq || other.nframes != model_->nframes)
-        throw nb::value_error("StackKernel: the configuration's model differs from the stack's");
+        throw nb::value_error("the configuration's model differs from the tasks' one");
       model_obj_ = model;
       model_ = &other;
     }
-    Data &data = wrapped<Data>(conf.attr("data"), "a pin.Data");
-    RowMap A(A_buf_.data(), m_, nv_);
-    VectorMap b(b_buf_.data(), m_);
-    RowMap H(H_buf_.data(), nv_, nv_);
-    VectorMap g(g_buf_.data(), nv_);
-    H.setZero();
-    g.setZero();
-    for (Block &k : blocks_) {
-      if (k.compiled) write_rows(k, conf, data, A, b);
-      for (Eigen::Index i = k.row; i < k.row + k.dim; ++i) {
-        A.row(i) *= scale_rows_[i];
-        b[i] *= scale_b_[i];
-      }
-      nb::object v = k.task.attr("feedforward");
-      if (!v.is_none()) {  // a moving target: feed its velocity forward
-        Values ff = values(v, size_t(k.dim), "a task's feedforward");
-        b.segment(k.row, k.dim).array() -=
-            (dt * k.ff_scale.array()) * Eigen::Map<const Eigen::ArrayXd>(ff.data(), k.dim);
-      }
-      add_share(k, A, b, H, g);
-    }
-    for (Eigen::Index i = 0; i < nv_; ++i)  // H's upper triangle from its lower one
-      for (Eigen::Index j = i + 1; j < nv_; ++j) H(i, j) = H(j, i);
-    H.diagonal() += h_diagonal_;
-    if (diagonal_.empty() && !bounds_) return;
-    Values q = values(conf.attr("q"), size_t(model_->nq), "q");
-    const Eigen::Map<const Eigen::VectorXd> qv(q.data(), model_->nq);
-    for (Diagonal &d : diagonal_) add_diagonal_rows(d, qv, g, dt);
-    if (bounds_) write_bounds(qv);
-  }
-
- private:
-  // H's lower triangle += A_k^T A_k, g += A_k^T b_k, over the block's support.
-  void add_share(Block &k, const RowMap &A, const VectorMap &b, RowMap &H, VectorMap &g) {
-    const auto rows = A.middleRows(k.row, k.dim);
-    const auto bk = b.segment(k.row, k.dim);
-    if (k.support.empty()) {
-      H.selfadjointView<Eigen::Lower>().rankUpdate(rows.transpose());
-      g.noalias() += rows.transpose() * bk;
-      return;
-    }
-    const Eigen::Index s = Eigen::Index(k.support.size());
-    for (Eigen::Index j = 0; j < s; ++j) k.M.col(j) = rows.col(k.support[j]);
-    k.MtM.noalias() = k.M.transpose().lazyProduct(k.M);
-    for (Eigen::Index a = 0; a < s; ++a) {
-      for (Eigen::Index c = 0; c <= a; ++c) H(k.support[a], k.support[c]) += k.MtM(a, c);
-      g[k.support[a]] += k.M.col(a).dot(bk);
-    }
+    return wrapped<Data>(conf.attr("data"), "a pin.Data");
   }
 
   void write_rows(const Block &c, nb::handle conf, Data &data, RowMap &A, VectorMap &b) {
@@ -283,6 +220,119 @@ class StackKernel {
     }
   }
 
+  void frame_jacobian(Eigen::Index frame, Data &data, pinocchio::ReferenceFrame reference) {
+    J6_.setZero();
+    pinocchio::getFrameJacobian(*model_, data, pinocchio::FrameIndex(frame), reference, J6_);
+  }
+
+
+  nb::object model_obj_;  // the model of the last build (kept alive)
+  const Model *model_;
+  Buffer A_buf_, b_buf_;
+  Eigen::Index m_, nv_;
+  std::vector<Block> blocks_;
+  Data::Matrix6x J6_;
+  Eigen::Matrix<double, 6, 6> Jlog6_;
+};
+
+class StackKernel : public TaskRows {
+ public:
+  StackKernel(nb::object model, Buffer A, Buffer b, Buffer H, Buffer g, Values scale_rows,
+              Values scale_b, Values h_diagonal, Buffer lb, Buffer ub, Values rate_lb,
+              Values rate_ub)
+      : TaskRows(model, A, b), H_buf_(H), g_buf_(g), lb_buf_(lb), ub_buf_(ub),
+        rate_lb_(rate_lb), rate_ub_(rate_ub), difference_(model_->nv) {
+    if (H.size() != size_t(nv_ * nv_) || g.size() != size_t(nv_) || lb.size() != size_t(nv_) ||
+        ub.size() != size_t(nv_) || rate_lb.size() != size_t(nv_) ||
+        rate_ub.size() != size_t(nv_) || scale_rows.size() != size_t(m_) ||
+        scale_b.size() != size_t(m_) || h_diagonal.size() != size_t(nv_))
+      throw nb::value_error("StackKernel: buffers of inconsistent shapes");
+    scale_rows_ = Eigen::Map<const Eigen::VectorXd>(scale_rows.data(), m_);
+    scale_b_ = Eigen::Map<const Eigen::VectorXd>(scale_b.data(), m_);
+    h_diagonal_ = Eigen::Map<const Eigen::VectorXd>(h_diagonal.data(), nv_);
+  }
+
+  void add_diagonal(bool posture, nb::object task, Buffer e, std::vector<Eigen::Index> selection,
+                    Values scale, Values ff_scale) {
+    const size_t dim = selection.size();
+    if (e.size() != dim || scale.size() != dim || ff_scale.size() != dim)
+      throw nb::value_error("a diagonal task's buffers of inconsistent sizes");
+    check_indices(selection, nv_, "velocity");
+    diagonal_.push_back({posture, task, e, std::move(selection),
+                         Eigen::Map<const Eigen::VectorXd>(scale.data(), dim),
+                         Eigen::Map<const Eigen::VectorXd>(ff_scale.data(), dim)});
+  }
+
+  // The position box is written by the kernel once one is added (else left to the caller).
+  void add_position_limit(std::vector<Eigen::Index> v, std::vector<Eigen::Index> q,
+                          Values lower, Values upper) {
+    const size_t n = v.size();
+    if (q.size() != n || lower.size() != n || upper.size() != n)
+      throw nb::value_error("a position limit's arrays of inconsistent sizes");
+    check_indices(v, nv_, "velocity");
+    check_indices(q, model_->nq, "configuration");
+    limits_.push_back({std::move(v), std::move(q),
+                       Eigen::Map<const Eigen::VectorXd>(lower.data(), n),
+                       Eigen::Map<const Eigen::VectorXd>(upper.data(), n)});
+    bounds_ = true;
+  }
+
+  bool writes_bounds() const { return bounds_; }
+
+  // Rows of the compiled tasks at conf's kinematics (raw: e and J), then for all rows:
+  // A <- sqrt(W) A, b <- sqrt(W) gain e - dt sqrt(W) (1 - gain) v*, H = A^T A + diag, g = A^T b;
+  // then the compiled diagonal tasks' share of g, and the box when its limits were added.
+  void build(nb::handle conf, double dt) {
+    Data &data = use(conf);
+    RowMap A(A_buf_.data(), m_, nv_);
+    VectorMap b(b_buf_.data(), m_);
+    RowMap H(H_buf_.data(), nv_, nv_);
+    VectorMap g(g_buf_.data(), nv_);
+    H.setZero();
+    g.setZero();
+    for (Block &k : blocks_) {
+      if (k.compiled) write_rows(k, conf, data, A, b);
+      for (Eigen::Index i = k.row; i < k.row + k.dim; ++i) {
+        A.row(i) *= scale_rows_[i];
+        b[i] *= scale_b_[i];
+      }
+      nb::object v = k.task.attr("feedforward");
+      if (!v.is_none()) {  // a moving target: feed its velocity forward
+        Values ff = values(v, size_t(k.dim), "a task's feedforward");
+        b.segment(k.row, k.dim).array() -=
+            (dt * k.ff_scale.array()) * Eigen::Map<const Eigen::ArrayXd>(ff.data(), k.dim);
+      }
+      add_share(k, A, b, H, g);
+    }
+    for (Eigen::Index i = 0; i < nv_; ++i)  // H's upper triangle from its lower one
+      for (Eigen::Index j = i + 1; j < nv_; ++j) H(i, j) = H(j, i);
+    H.diagonal() += h_diagonal_;
+    if (diagonal_.empty() && !bounds_) return;
+    Values q = values(conf.attr("q"), size_t(model_->nq), "q");
+    const Eigen::Map<const Eigen::VectorXd> qv(q.data(), model_->nq);
+    for (Diagonal &d : diagonal_) add_diagonal_rows(d, qv, g, dt);
+    if (bounds_) write_bounds(qv);
+  }
+
+ private:
+  // H's lower triangle += A_k^T A_k, g += A_k^T b_k, over the block's support.
+  void add_share(Block &k, const RowMap &A, const VectorMap &b, RowMap &H, VectorMap &g) {
+    const auto rows = A.middleRows(k.row, k.dim);
+    const auto bk = b.segment(k.row, k.dim);
+    if (k.support.empty()) {
+      H.selfadjointView<Eigen::Lower>().rankUpdate(rows.transpose());
+      g.noalias() += rows.transpose() * bk;
+      return;
+    }
+    const Eigen::Index s = Eigen::Index(k.support.size());
+    for (Eigen::Index j = 0; j < s; ++j) k.M.col(j) = rows.col(k.support[j]);
+    k.MtM.noalias() = k.M.transpose().lazyProduct(k.M);
+    for (Eigen::Index a = 0; a < s; ++a) {
+      for (Eigen::Index c = 0; c <= a; ++c) H(k.support[a], k.support[c]) += k.MtM(a, c);
+      g[k.support[a]] += k.M.col(a).dot(bk);
+    }
+  }
+
   // e = (q (-) q*)[selection] (posture) or 0; g[selection] += weight gain e
   // - weight (1 - gain) dt v* (its feedforward, when a motion sets one).
   void add_diagonal_rows(Diagonal &d, const Eigen::Map<const Eigen::VectorXd> &q, VectorMap &g,
@@ -329,23 +379,12 @@ class StackKernel {
       if (i < 0 || i >= n) throw nb::value_error((std::string(what) + " index out of range").c_str());
   }
 
-  void frame_jacobian(Eigen::Index frame, Data &data, pinocchio::ReferenceFrame reference) {
-    J6_.setZero();
-    pinocchio::getFrameJacobian(*model_, data, pinocchio::FrameIndex(frame), reference, J6_);
-  }
-
-  nb::object model_obj_;  // the model of the last build (kept alive)
-  const Model *model_;
-  Buffer A_buf_, b_buf_, H_buf_, g_buf_, lb_buf_, ub_buf_;
+  Buffer H_buf_, g_buf_, lb_buf_, ub_buf_;
   Values rate_lb_, rate_ub_;  // the Stack's rate box, refreshed by it when dt changes
-  Eigen::Index m_, nv_;
   Eigen::VectorXd scale_rows_, scale_b_, h_diagonal_;
-  std::vector<Block> blocks_;
   std::vector<Diagonal> diagonal_;
   std::vector<PositionLimit> limits_;
   bool bounds_ = false;
-  Data::Matrix6x J6_;
-  Eigen::Matrix<double, 6, 6> Jlog6_;
   Eigen::VectorXd difference_;
 };
 
@@ -429,7 +468,13 @@ NB_MODULE(_kernel, m) {
            nb::arg("model"), nb::arg("data"), nb::arg("limited"), nb::arg("lower"),
            nb::arg("upper"), nb::arg("frames"))
       .def("__call__", &Integrator::operator(), nb::arg("q"), nb::arg("v"));
-  nb::class_<StackKernel>(m, "StackKernel")
+  nb::class_<TaskRows>(m, "TaskRows")
+      .def(nb::init<nb::object, Buffer, Buffer>(), nb::arg("model"), nb::arg("A"), nb::arg("b"))
+      .def("add_task", &TaskRows::add_task, nb::arg("task"), nb::arg("row"),
+           nb::arg("ff_scale"), nb::arg("kind"), nb::arg("frame"), nb::arg("offset"),
+           nb::arg("axes"))
+      .def("evaluate", &TaskRows::evaluate, nb::arg("conf"), nb::arg("frames"));
+  nb::class_<StackKernel, TaskRows>(m, "StackKernel")
       .def(nb::init<nb::object, Buffer, Buffer, Buffer, Buffer, Values, Values, Values, Buffer,
                     Buffer, Values, Values>(),
            nb::arg("model"), nb::arg("A"), nb::arg("b"), nb::arg("H"), nb::arg("g"),
@@ -439,9 +484,6 @@ NB_MODULE(_kernel, m) {
            nb::arg("e"), nb::arg("selection"), nb::arg("scale"), nb::arg("ff_scale"))
       .def("add_position_limit", &StackKernel::add_position_limit, nb::arg("v"), nb::arg("q"),
            nb::arg("lower"), nb::arg("upper"))
-      .def("add_task", &StackKernel::add_task, nb::arg("task"), nb::arg("row"),
-           nb::arg("ff_scale"), nb::arg("kind"), nb::arg("frame"), nb::arg("offset"),
-           nb::arg("axes"))
       .def("build", &StackKernel::build, nb::arg("conf"), nb::arg("dt"))
       .def_prop_ro("writes_bounds", &StackKernel::writes_bounds);
 }

@@ -76,6 +76,11 @@ class Configuration:
             update = pin.updateFramePlacement
             for frame in self._frames:
                 update(model, data, frame)
+        self.kinematics_updated()
+
+    def kinematics_updated(self) -> None:
+        """Say that data holds a new kinematics pass (done here, or by the compiled kernel):
+        the CoM is recomputed on request and q-dependent caches see a new ``stamp``."""
         self._com_ready = False
         self.stamp = next(_PASSES)
 
@@ -118,8 +123,7 @@ class Configuration:
             q_new = self._integrate(self.q, v)
             if q_new is not None:  # (else: not finite, the checks below say why)
                 self.q = q_new
-                self._com_ready = False
-                self.stamp = next(_PASSES)
+                self.kinematics_updated()
                 return self.q
         if type(dt) is not float or dt != 1.0:
             dt = number(dt, "integrate's dt")

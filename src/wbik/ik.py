@@ -22,6 +22,7 @@ import numpy as np
 import pinocchio as pin
 import scipy.linalg.lapack
 
+from . import kernel
 from .configuration import Configuration
 from .errors import WbikError
 from .qp import INF
@@ -106,7 +107,7 @@ class _Residual:
     their residuals and Jacobians (counted in the cost with weight 1: the steps' equality
     rows keep them near zero)."""
 
-    def __init__(self, tasks, nv, sqrt_w, scene=None, contacts=()):
+    def __init__(self, tasks, nv, sqrt_w, scene=None, contacts=(), model=None, frames=()):
         self.scene, self.distances = scene, None
         mc = sum(c.dim for c in contacts)
         self.ce, self.CE = np.zeros(mc), np.zeros((mc, nv))
@@ -121,6 +122,11 @@ class _Residual:
         for t in tasks:
             self.views.append((t, self.e[start:start + t.dim], self.J[start:start + t.dim]))
             start += t.dim
+        # the compiled kernel (wbik.kernel), when active: the kinematics pass and the rows of
+        # the tasks it knows in one call; the others computed here after it
+        self.rows, self.python_views = (None, self.views) if model is None else \
+            kernel.task_rows(model, self.J, self.e, self.views)
+        self.frames = sorted(set(frames))
         self.sqrt_w = sqrt_w
         if np.all(sqrt_w == 1.0):  # unit weights: the weighted residual is the residual
             self.b, self.sqrt_w = self.e, None
@@ -128,8 +134,12 @@ class _Residual:
 
     def evaluate(self, conf, q):
         conf.q = q  # trusted: the solver keeps q finite and of the right size
-        conf.update_kinematics()
-        for task, e, J in self.views:
+        if self.rows is not None:
+            conf.kinematics_updated()  # (first: the kernel's CoM, if it computes one, holds)
+            self.rows.evaluate(conf, self.frames)
+        else:
+            conf.update_kinematics()
+        for task, e, J in self.python_views:
             task.compute(conf, e, J)
         if self.scene is not None:
             self.distances = self.scene.distances(conf)
@@ -221,8 +231,9 @@ class IKSolver:
         self.sqrt_w = np.concatenate([np.sqrt(t.weight) for t in tasks])
         self._sqrt_w_col = self.sqrt_w[:, None]
         self.scene = collisions
-        self._buffers = (_Residual(tasks, nv, self.sqrt_w, collisions, self.contacts),
-                         _Residual(tasks, nv, self.sqrt_w, collisions, self.contacts))
+        frames = self.conf._frames or ()
+        self._buffers = tuple(_Residual(tasks, nv, self.sqrt_w, collisions, self.contacts,
+                                        robot.model, frames) for _ in range(2))
         self._tolerances = _tolerances(tasks, position_tolerance, orientation_tolerance,
                                        tolerance)
         for c in self.contacts:

@@ -87,6 +87,26 @@ def _clip(x, lb, ub, out) -> bool:
     return True
 
 
+def task_rows(model, J, e, views):
+    """TaskRows writing the raw rows of the compiled tasks among ``views`` ([(task, e, J)]
+    over the buffers J and e) at each ``evaluate(conf, frames)``, after the kinematics pass;
+    and the views left to Python. (None, views) on the Python path."""
+    if not active():
+        return None, list(views)
+    kinds = compiled_kinds()
+    rows, python, start = _KERNEL.TaskRows(model, J, e), [], 0
+    for view in views:
+        task = view[0]
+        kind = kinds.get(type(task), "")
+        if kind:
+            rows.add_task(task, start, np.zeros(task.dim), kind, getattr(task, "frame_id", 0),
+                          getattr(task, "offset", np.zeros(3)), getattr(task, "axes", []))
+        else:
+            python.append(view)
+        start += task.dim
+    return rows, python
+
+
 def stack_kernel(stack, model):
     """A StackKernel over the Stack's buffers, given the tasks and position limits it
     compiles, or None when the kernel is off. The Stack evaluates the rest in Python: the
