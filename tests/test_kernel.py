@@ -149,6 +149,46 @@ def test_converged_ik_solves_alike_on_both_paths(monkeypatch, robots):
         assert np.max(np.abs(results[0].q - results[1].q)) <= 1e-9
 
 
+@needs_kernel
+@pytest.mark.parametrize("name, frame, kind", [("talos", "left_sole_link", "surface"),
+                                               ("solo12", "FL_FOOT", "point")])
+def test_contact_rows_and_the_step_end_check_are_the_same_on_both_paths(monkeypatch, name,
+                                                                       frame, kind):
+    """A contact's residual and Jacobian (near its pose, where Jlog6 is left out, and far),
+    and how far a step would leave it off: compiled and Python."""
+    robot = wbik.load_robot(name)
+    rng = np.random.default_rng(11)
+    contact, check = {}, {}
+    for compiled in (True, False):
+        monkeypatch.setenv("WBIK_KERNEL", "1" if compiled else "0")
+        contact[compiled] = wbik.Contact(robot, frame, kind)
+        check[compiled] = wbik.constraints.contact.StepEndCheck([contact[compiled]])
+        assert (contact[compiled]._compiled_residual is not None) == compiled
+    conf = wbik.Configuration(robot)
+    for c in contact.values():
+        c.update(0.0)
+        c.sync(conf)  # held where the start puts it
+    for scale in (1e-9, 1e-3, 1.0):  # a nudge off the pose below JLOG_IDENTITY, then beyond
+        q = random_configuration(robot, rng)
+        q = pin.interpolate(robot.model, robot.q0, q, scale)
+        conf.update(q)
+        dq = rng.normal(size=robot.nv) * 1e-3
+        out = {}
+        for compiled in (True, False):
+            J = np.zeros((contact[compiled].dim, robot.nv))
+            e = contact[compiled].residual(conf, J)
+            c = contact[compiled]
+            holding = [c]
+            worst = (check[compiled]._step_end_error(robot.model, check[compiled]._trial.data,
+                                                     conf.q, dq, [c.frame_id], [c.pose],
+                                                     [kind == "surface"])
+                     if compiled else check[compiled]._step_end_worst(
+                         holding, pin.integrate(robot.model, conf.q, dq)))
+            out[compiled] = (e, J, worst)
+        for x, ref in zip(out[True], out[False]):
+            assert np.max(np.abs(np.asarray(x) - ref)) <= 1e-12 * max(1.0, np.max(np.abs(ref)))
+
+
 # Whole runs of example stacks on both paths: weighted, hierarchical, classical, moving
 # targets, collisions, contacts and the support polygon, point contacts, a mobile base (its
 # first 0.2 s: see below why not all of it).

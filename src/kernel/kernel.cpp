@@ -11,6 +11,7 @@
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/jacobian.hpp>
 #include <pinocchio/algorithm/joint-configuration.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
 #include <pinocchio/spatial/explog.hpp>
 #include <pinocchio/spatial/skew.hpp>
 
@@ -443,6 +444,75 @@ class Integrator {
   Eigen::VectorXd lower_, upper_;
 };
 
+// A contact's residual to its held pose and its Jacobian (Contact.residual): a surface
+// contact e = log6(T*^-1 T_F) and J = Jlog6 J_F^local (J_F^local alone once |e| is below
+// jlog_identity, where Jlog6 = I to round-off); a point contact e = p_F - p* and J its world
+// Jacobian. Returns e as a new array and writes J (dim x nv).
+nb::object contact_residual(nb::handle conf, Eigen::Index frame, nb::handle pose, bool surface,
+                            double jlog_identity, Buffer J) {
+  const Model &model = wrapped<Model>(conf.attr("model"), "a pin.Model");
+  Data &data = wrapped<Data>(conf.attr("data"), "a pin.Data");
+  const auto &target = wrapped<pinocchio::SE3>(pose, "an SE3 pose");
+  const Eigen::Index dim = surface ? 6 : 3;
+  if (frame < 0 || frame >= Eigen::Index(model.nframes) || J.ndim() != 2 ||
+      J.shape(0) != size_t(dim) || J.shape(1) != size_t(model.nv))
+    throw nb::value_error("contact_residual: frame or J of the wrong shape");
+  double *out = new double[dim];
+  nb::capsule owner(out, [](void *p) noexcept { delete[] static_cast<double *>(p); });
+  Eigen::Map<Eigen::VectorXd> e(out, dim);
+  RowMap Jm(J.data(), dim, model.nv);
+  Data::Matrix6x J6 = Data::Matrix6x::Zero(6, model.nv);
+  const pinocchio::FrameIndex f(frame);
+  if (surface) {
+    const pinocchio::SE3 error = target.actInv(data.oMf[f]);
+    e = pinocchio::log6(error).toVector();
+    pinocchio::getFrameJacobian(model, data, f, pinocchio::LOCAL, J6);
+    if (e.cwiseAbs().maxCoeff() < jlog_identity) {
+      Jm = J6;
+    } else {
+      Eigen::Matrix<double, 6, 6> Jlog;
+      pinocchio::Jlog6(error, Jlog);
+      Jm.noalias() = Jlog * J6;
+    }
+  } else {
+    e = data.oMf[f].translation() - target.translation();
+    pinocchio::getFrameJacobian(model, data, f, pinocchio::LOCAL_WORLD_ALIGNED, J6);
+    Jm = J6.topRows<3>();
+  }
+  const size_t shape[1] = {size_t(dim)};
+  return nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<1>>(out, 1, shape, owner));
+}
+
+// How far the holding contacts would end off their poses after the step (StepEndCheck):
+// the largest |log6| (surface) or |p - p*| (point) coordinate at q (+) dq, from a forward
+// kinematics pass into `data` (a scratch Data).
+double step_end_error(nb::handle model_obj, nb::handle data_obj, Values q, Values dq,
+                      std::vector<Eigen::Index> frames, std::vector<nb::object> poses,
+                      std::vector<int> surface) {
+  const Model &model = wrapped<Model>(model_obj, "a pin.Model");
+  Data &data = wrapped<Data>(data_obj, "a pin.Data");
+  if (q.size() != size_t(model.nq) || dq.size() != size_t(model.nv) ||
+      poses.size() != frames.size() || surface.size() != frames.size())
+    throw nb::value_error("step_end_error: arrays of inconsistent sizes");
+  Eigen::VectorXd q_end(model.nq);
+  pinocchio::integrate(model, Eigen::Map<const Eigen::VectorXd>(q.data(), model.nq),
+                       Eigen::Map<const Eigen::VectorXd>(dq.data(), model.nv), q_end);
+  pinocchio::forwardKinematics(model, data, q_end);
+  double worst = 0.0;
+  for (size_t i = 0; i < frames.size(); ++i) {
+    if (frames[i] < 0 || frames[i] >= Eigen::Index(model.nframes))
+      throw nb::value_error("step_end_error: frame out of range");
+    const pinocchio::SE3 &placement =
+        pinocchio::updateFramePlacement(model, data, pinocchio::FrameIndex(frames[i]));
+    const auto &pose = wrapped<pinocchio::SE3>(poses[i], "an SE3 pose");
+    const double off =
+        surface[i] ? pinocchio::log6(pose.actInv(placement)).toVector().cwiseAbs().maxCoeff()
+                   : (placement.translation() - pose.translation()).cwiseAbs().maxCoeff();
+    worst = std::max(worst, off);
+  }
+  return worst;
+}
+
 // out = x clipped into [lb, ub]; false (out untouched) when x holds NaN or infinity.
 bool clip(Values x, Values lb, Values ub, Buffer out) {
   const size_t n = x.size();
@@ -461,6 +531,10 @@ bool clip(Values x, Values lb, Values ub, Buffer out) {
 NB_MODULE(_kernel, m) {
   m.doc() = "wbik's compiled kernel: a Stack's compiled task rows and its QP, one call per build";
   m.attr("PIN_VERSION") = WBIK_PIN_VERSION;
+  m.def("contact_residual", &contact_residual, nb::arg("conf"), nb::arg("frame"),
+        nb::arg("pose"), nb::arg("surface"), nb::arg("jlog_identity"), nb::arg("J"));
+  m.def("step_end_error", &step_end_error, nb::arg("model"), nb::arg("data"), nb::arg("q"),
+        nb::arg("dq"), nb::arg("frames"), nb::arg("poses"), nb::arg("surface"));
   m.def("clip", &clip, nb::arg("x"), nb::arg("lb"), nb::arg("ub"), nb::arg("out"));
   nb::class_<Integrator>(m, "Integrator")
       .def(nb::init<nb::object, nb::object, std::vector<Eigen::Index>, Values, Values,

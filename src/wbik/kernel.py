@@ -74,6 +74,11 @@ def integrator(conf, limited, frames):
     return _KERNEL.Integrator(conf.model, conf.data, limited, robot.lower, robot.upper, frames)
 
 
+def function(name: str):
+    """The kernel's function ``name`` for an object built now, or None on the Python path."""
+    return getattr(_KERNEL, name) if active() else None
+
+
 def clipper():
     """``clip(x, lb, ub, out) -> bool``: out = x clipped into the box, False when x is not
     finite; the kernel's when active, else numpy's."""

@@ -33,6 +33,7 @@ import numpy as np
 import pinocchio as pin
 import scipy.linalg.lapack
 
+from .. import kernel
 from ..configuration import LOCAL, WORLD_ALIGNED, Configuration
 from ..errors import WbikError
 from ..robot import Robot
@@ -135,6 +136,7 @@ class Contact:
         self._phase: int | None = None  # index of the current phase (None: not holding)
         self._held: int | None = None  # the phase whose pose is held
         self._predicted: np.ndarray | None = None  # the residual the last rows predicted
+        self._compiled_residual = kernel.function("contact_residual")  # (None: Python path)
         self.update(0.0)
 
     @property
@@ -189,6 +191,9 @@ class Contact:
 
     def residual(self, conf: Configuration, J: np.ndarray) -> np.ndarray:
         """The residual e to the held pose (see the module), its Jacobian written into J."""
+        if self._compiled_residual is not None:
+            return self._compiled_residual(conf, self.frame_id, self.pose,
+                                           self.type == "surface", JLOG_IDENTITY, J)
         if self.type == "surface":
             error = self.pose.actInv(conf.oMf[self.frame_id])
             e = pin.log6(error).vector
@@ -302,6 +307,22 @@ class StepEndCheck:
         self._J, self._e = np.zeros((rows, robot.nv)), np.zeros(rows)
         self._dposv = scipy.linalg.lapack.dposv
         self.corrections = 0  # steps corrected so far
+        self._step_end_error = kernel.function("step_end_error")  # (None: Python path)
+
+    def _step_end_worst(self, holding, q_end) -> float:
+        """The largest |log6| (surface) or |p - p*| (point) coordinate of the holding
+        contacts at q_end, from a forward kinematics pass into the scratch data."""
+        model, data = self.model, self._trial.data
+        pin.forwardKinematics(model, data, q_end)
+        worst = 0.0
+        for c in holding:
+            placement = pin.updateFramePlacement(model, data, c.frame_id)
+            error = c.pose.actInv(placement)
+            if c.type == "surface":
+                worst = max(worst, np.abs(pin.log6(error).vector).max())
+            else:
+                worst = max(worst, np.abs(placement.translation - c.pose.translation).max())
+        return worst
 
     def project(self, conf: Configuration, dq: np.ndarray, lb: np.ndarray,
                 ub: np.ndarray) -> np.ndarray:
@@ -311,18 +332,16 @@ class StepEndCheck:
         if not holding:
             return dq
         model, trial = self.model, self._trial
-        q_end = pin.integrate(model, conf.q, dq)
-        pin.forwardKinematics(model, trial.data, q_end)
-        worst = 0.0
-        for c in holding:
-            placement = pin.updateFramePlacement(model, trial.data, c.frame_id)
-            error = c.pose.actInv(placement)
-            if c.type == "surface":
-                worst = max(worst, np.abs(pin.log6(error).vector).max())
-            else:
-                worst = max(worst, np.abs(placement.translation - c.pose.translation).max())
+        if self._step_end_error is not None:
+            worst = self._step_end_error(model, trial.data, conf.q, dq,
+                                         [c.frame_id for c in holding],
+                                         [c.pose for c in holding],
+                                         [c.type == "surface" for c in holding])
+        else:
+            worst = self._step_end_worst(holding, pin.integrate(model, conf.q, dq))
         if worst <= PROJECTION_TOLERANCE:
             return dq
+        q_end = pin.integrate(model, conf.q, dq)
         trial.q = q_end  # (finite: integrated from a checked q and a finite step)
         trial.update_kinematics()  # the Jacobians at the step's end
         m = sum(c.dim for c in holding)
