@@ -8,6 +8,7 @@ within 5 ms wall time (restarts allowed). Prints success rate, median and mean t
     .venv/bin/python scripts/bench_ik.py                 # 1000 targets, wbik + Pink + PlaCo
     .venv/bin/python scripts/bench_ik.py -n 200 --robots panda ur5 --no-placo
     .venv/bin/python scripts/bench_ik.py --rounds 3      # the sides alternate between rounds
+    .venv/bin/python scripts/bench_ik.py --numerical --python-path   # both of wbik's paths
 
 The sides run one after the other per robot, on exactly the same targets (PlaCo, which needs
 pin 3.8, in its own venv given by --placo-python, reading the targets from an .npz).
@@ -16,6 +17,7 @@ pin 3.8, in its own venv given by --placo-python, reading the targets from an .n
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import subprocess
 import sys
@@ -28,6 +30,7 @@ import pinocchio as pin
 
 import ik_scenarios as sc
 import wbik
+from kernel_paths import kernel_switch
 from peers import add_placo_options, placo_python
 
 HERE = Path(__file__).resolve().parent
@@ -67,6 +70,11 @@ def wbik_side(name: str, poses: np.ndarray, analytic: bool = True) -> dict:
     out["failures_off_cpu"] = stalled
     out["paths"] = paths
     return out
+
+
+def _on_python_path(name: str, poses: np.ndarray, analytic: bool) -> dict:
+    with kernel_switch(False):
+        return wbik_side(name, poses, analytic)
 
 
 def pink_side(name: str, poses: np.ndarray) -> dict:
@@ -113,6 +121,8 @@ def main() -> None:
     parser.add_argument("--no-pink", action="store_true")
     parser.add_argument("--numerical", action="store_true",
                         help="also run wbik without the closed-form seeds (wbik-num)")
+    parser.add_argument("--python-path", action="store_true",
+                        help="also run wbik on its Python path (compiled kernel off)")
     add_placo_options(parser)
     args = parser.parse_args()
     placo_exe = placo_python(args)
@@ -122,6 +132,10 @@ def main() -> None:
         sides = {"wbik": lambda: wbik_side(name, poses)}
         if args.numerical:
             sides["wbik-num"] = lambda: wbik_side(name, poses, analytic=False)
+        if args.python_path:  # the same on wbik's Python path (compiled kernel off)
+            for label, analytic in [("wbik", True), ("wbik-num", False)][:1 + args.numerical]:
+                sides[f"{label}-python"] = functools.partial(_on_python_path, name, poses,
+                                                             analytic)
         if not args.no_pink:
             sides["pink"] = lambda: pink_side(name, poses)
         if use_placo:

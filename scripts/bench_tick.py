@@ -28,9 +28,7 @@ how to make it).
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
-import os
 import subprocess
 import sys
 import time
@@ -40,24 +38,11 @@ import numpy as np
 import pinocchio as pin
 
 import wbik
+from kernel_paths import kernel_switch
 from peers import add_placo_options, placo_python
 import tick_scenarios as ts
 
 HERE = Path(__file__).resolve().parent
-
-
-@contextlib.contextmanager
-def kernel_switch(compiled: bool):
-    """wbik objects built inside take the compiled kernel or the Python path (WBIK_KERNEL)."""
-    old = os.environ.get("WBIK_KERNEL")
-    os.environ["WBIK_KERNEL"] = "1" if compiled else "0"
-    try:
-        yield
-    finally:
-        if old is None:
-            del os.environ["WBIK_KERNEL"]
-        else:
-            os.environ["WBIK_KERNEL"] = old
 
 
 class WbikTick:

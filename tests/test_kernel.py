@@ -267,6 +267,13 @@ def test_wbik_version_says_which_path_runs(switch):
     if switch == "0":
         assert "Python path: compiled kernel switched off (WBIK_KERNEL=0)" in res.stdout
     elif kernel._KERNEL is not None:
-        assert f"compiled kernel (pin {pin.__version__})" in res.stdout
+        assert f"(compiled kernel, pin {pin.__version__})" in res.stdout
     else:
         assert "Python path" in res.stdout
+
+
+def test_a_missing_kernel_says_how_to_get_it(monkeypatch):
+    """Installed without a C++ compiler: the reason and the remedy, and the Python path."""
+    monkeypatch.setattr(kernel.importlib.util, "find_spec", lambda name: None)
+    module, why = kernel._load()
+    assert module is None and "without a C++ compiler" in why and "g++" in why

@@ -10,6 +10,7 @@ built against another pin version, or is switched off with the environment varia
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import warnings
 
@@ -26,12 +27,19 @@ def compiled_kinds() -> dict:
             ComTask: "com"}
 
 
+class KernelWarning(UserWarning):
+    """wbik runs on its Python path: its compiled kernel is missing or unusable."""
+
+
 def _load():
     """The kernel module, or None and why not."""
+    if importlib.util.find_spec(f"{__package__}._kernel") is None:
+        return None, ("not built (wbik was installed without a C++ compiler: install g++ and "
+                      "reinstall wbik; see docs/kernel.md)")
     try:
         from . import _kernel
     except ImportError as exc:
-        return None, f"not built ({exc}; a C++ compiler is needed at install)"
+        return None, f"not loadable ({exc})"
     if _kernel.PIN_VERSION != pin.__version__:
         return None, (f"built against pin {_kernel.PIN_VERSION}, pin {pin.__version__} is "
                       "installed (reinstall wbik to rebuild it)")
@@ -48,7 +56,7 @@ def status() -> str:
         return f"Python path: compiled kernel {_MISSING}"
     if not _switched_on():
         return "Python path: compiled kernel switched off (WBIK_KERNEL=0)"
-    return f"compiled kernel (pin {pin.__version__})"
+    return f"compiled kernel, pin {pin.__version__}"
 
 
 def _switched_on() -> bool:
@@ -60,7 +68,7 @@ def active() -> bool:
     global _warned
     if _KERNEL is None and not _warned:
         warnings.warn(f"wbik runs on its Python path: its compiled kernel is {_MISSING}",
-                      stacklevel=3)
+                      KernelWarning, stacklevel=3)
         _warned = True
     return _KERNEL is not None and _switched_on()
 
