@@ -345,6 +345,9 @@ def run_collisions(args) -> None:
         ticks = args.ticks if args.ticks_given else sc.ticks
         benches = {"wbik+coll": WbikCollisionTick(name, backend),
                    "wbik-nocoll": WbikCollisionTick(name, backend, collisions=False)}
+        if args.python_path:  # the same on wbik's Python path (compiled kernel off)
+            with kernel_switch(False):
+                benches["wbik+coll-python"] = WbikCollisionTick(name, backend)
         scene = benches["wbik+coll"].scene
         pairs = scene.pair_names
         n_self = sum(not n.split("/")[1].startswith("obstacle:") for n in pairs)
@@ -393,6 +396,8 @@ def run_collisions(args) -> None:
                   f"(rounds: {', '.join(f'{x:.3f}' for x in v)})")
 
         ratio("wbik+coll", "wbik-nocoll")
+        if args.python_path:
+            ratio("wbik+coll", "wbik+coll-python")
         for key in benches:
             if key.startswith("pink") and key != "pink-nocoll":
                 ratio("wbik+coll", key)

@@ -163,7 +163,7 @@ def test_contact_rows_and_the_step_end_check_are_the_same_on_both_paths(monkeypa
         monkeypatch.setenv("WBIK_KERNEL", "1" if compiled else "0")
         contact[compiled] = wbik.Contact(robot, frame, kind)
         check[compiled] = wbik.constraints.contact.StepEndCheck([contact[compiled]])
-        assert (contact[compiled]._compiled_residual is not None) == compiled
+        assert contact[compiled]._compiled == compiled
     conf = wbik.Configuration(robot)
     for c in contact.values():
         c.update(0.0)
@@ -179,14 +179,32 @@ def test_contact_rows_and_the_step_end_check_are_the_same_on_both_paths(monkeypa
             e = contact[compiled].residual(conf, J)
             c = contact[compiled]
             holding = [c]
-            worst = (check[compiled]._step_end_error(robot.model, check[compiled]._trial.data,
-                                                     conf.q, dq, [c.frame_id], [c.pose],
-                                                     [kind == "surface"])
+            worst = (kernel.compiled.step_end_error(robot.model, check[compiled]._trial.data,
+                                                    conf.q, dq, [c.frame_id], [c.pose],
+                                                    [kind == "surface"])
                      if compiled else check[compiled]._step_end_worst(
                          holding, pin.integrate(robot.model, conf.q, dq)))
             out[compiled] = (e, J, worst)
         for x, ref in zip(out[True], out[False]):
             assert np.max(np.abs(np.asarray(x) - ref)) <= 1e-12 * max(1.0, np.max(np.abs(ref)))
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_a_pose_target_is_checked_alike_on_both_paths(monkeypatch, robots, compiled):
+    """A rigid SE3 is taken as a copy; a scaled, NaN or far-off one is the same WbikError."""
+    monkeypatch.setenv("WBIK_KERNEL", "1" if compiled else "0")
+    robot = robots("panda")
+    for task in (wbik.FrameTask(robot, "panda_hand"),
+                 wbik.RelativeFrameTask(robot, "panda_hand", "panda_link0")):
+        assert task._compiled == (compiled and kernel.compiled is not None)
+        pose = pin.SE3(pin.exp3(np.array([0.1, -0.2, 0.3])), np.array([0.4, 0.0, 0.5]))
+        task.set_target(pose)
+        assert task.target is not pose and task.target.isApprox(pose, 0.0)
+        for bad, message in [(pin.SE3(2.0 * np.eye(3), np.zeros(3)), "orthonormal"),
+                             (pin.SE3(np.eye(3), np.array([np.nan, 0.0, 0.0])), "finite"),
+                             (pin.SE3(np.eye(3), np.array([1e300, 0.0, 0.0])), "magnitude")]:
+            with pytest.raises(wbik.WbikError, match=message):
+                task.set_target(bad)
 
 
 # Whole runs of example stacks on both paths: weighted, hierarchical, classical, moving

@@ -513,6 +513,23 @@ double step_end_error(nb::handle model_obj, nb::handle data_obj, Values q, Value
   return worst;
 }
 
+// A copy of `pose` when it is a pin.SE3 whose rotation is orthonormal with determinant +1 to
+// `tolerance` and whose translation is at most `largest` long (what wbik.tasks.frame.as_pose
+// accepts as is); None otherwise (not an SE3, not rigid, NaN), for as_pose to say what is wrong.
+nb::object checked_pose(nb::handle pose, double tolerance, double largest) {
+  bp::extract<const pinocchio::SE3 &> get(pose.ptr());
+  if (!get.check()) return nb::none();
+  const pinocchio::SE3 &M = get();
+  const Eigen::Matrix3d &R = M.rotation();
+  const bool rigid = ((R * R.transpose() - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() <=
+                      tolerance) &&
+                     std::abs(R.determinant() - 1.0) <= tolerance &&
+                     M.translation().squaredNorm() <= largest * largest;
+  if (!rigid) return nb::none();  // (NaN compares false: not rigid)
+  bp::object copy{pinocchio::SE3(M)};
+  return nb::steal(bp::incref(copy.ptr()));
+}
+
 // out = x clipped into [lb, ub]; false (out untouched) when x holds NaN or infinity.
 bool clip(Values x, Values lb, Values ub, Buffer out) {
   const size_t n = x.size();
@@ -535,6 +552,8 @@ NB_MODULE(_kernel, m) {
         nb::arg("pose"), nb::arg("surface"), nb::arg("jlog_identity"), nb::arg("J"));
   m.def("step_end_error", &step_end_error, nb::arg("model"), nb::arg("data"), nb::arg("q"),
         nb::arg("dq"), nb::arg("frames"), nb::arg("poses"), nb::arg("surface"));
+  m.def("checked_pose", &checked_pose, nb::arg("pose"), nb::arg("tolerance"),
+        nb::arg("largest"));
   m.def("clip", &clip, nb::arg("x"), nb::arg("lb"), nb::arg("ub"), nb::arg("out"));
   nb::class_<Integrator>(m, "Integrator")
       .def(nb::init<nb::object, nb::object, std::vector<Eigen::Index>, Values, Values,

@@ -47,6 +47,9 @@ def _load():
 
 
 _KERNEL, _MISSING = _load()
+# the compiled module, or None: objects that chose the kernel when built (``active()``, kept
+# as a flag so that they stay picklable) call its functions through this
+compiled = _KERNEL
 _warned = False
 
 
@@ -80,11 +83,6 @@ def integrator(conf, limited, frames):
         return None
     robot = conf.robot
     return _KERNEL.Integrator(conf.model, conf.data, limited, robot.lower, robot.upper, frames)
-
-
-def function(name: str):
-    """The kernel's function ``name`` for an object built now, or None on the Python path."""
-    return getattr(_KERNEL, name) if active() else None
 
 
 def clipper():

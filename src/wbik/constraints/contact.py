@@ -136,7 +136,7 @@ class Contact:
         self._phase: int | None = None  # index of the current phase (None: not holding)
         self._held: int | None = None  # the phase whose pose is held
         self._predicted: np.ndarray | None = None  # the residual the last rows predicted
-        self._compiled_residual = kernel.function("contact_residual")  # (None: Python path)
+        self._compiled = kernel.active()  # the residual from the compiled kernel
         self.update(0.0)
 
     @property
@@ -191,9 +191,9 @@ class Contact:
 
     def residual(self, conf: Configuration, J: np.ndarray) -> np.ndarray:
         """The residual e to the held pose (see the module), its Jacobian written into J."""
-        if self._compiled_residual is not None:
-            return self._compiled_residual(conf, self.frame_id, self.pose,
-                                           self.type == "surface", JLOG_IDENTITY, J)
+        if self._compiled:
+            return kernel.compiled.contact_residual(conf, self.frame_id, self.pose,
+                                                    self.type == "surface", JLOG_IDENTITY, J)
         if self.type == "surface":
             error = self.pose.actInv(conf.oMf[self.frame_id])
             e = pin.log6(error).vector
@@ -307,7 +307,7 @@ class StepEndCheck:
         self._J, self._e = np.zeros((rows, robot.nv)), np.zeros(rows)
         self._dposv = scipy.linalg.lapack.dposv
         self.corrections = 0  # steps corrected so far
-        self._step_end_error = kernel.function("step_end_error")  # (None: Python path)
+        self._compiled = kernel.active()  # the check from the compiled kernel
 
     def _step_end_worst(self, holding, q_end) -> float:
         """The largest |log6| (surface) or |p - p*| (point) coordinate of the holding
@@ -332,11 +332,11 @@ class StepEndCheck:
         if not holding:
             return dq
         model, trial = self.model, self._trial
-        if self._step_end_error is not None:
-            worst = self._step_end_error(model, trial.data, conf.q, dq,
-                                         [c.frame_id for c in holding],
-                                         [c.pose for c in holding],
-                                         [c.type == "surface" for c in holding])
+        if self._compiled:
+            worst = kernel.compiled.step_end_error(model, trial.data, conf.q, dq,
+                                                   [c.frame_id for c in holding],
+                                                   [c.pose for c in holding],
+                                                   [c.type == "surface" for c in holding])
         else:
             worst = self._step_end_worst(holding, pin.integrate(model, conf.q, dq))
         if worst <= PROJECTION_TOLERANCE:

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pinocchio as pin
 
+from .. import kernel
 from ..configuration import LOCAL, Configuration
 from ..errors import LARGEST, WbikError, array, shorten
 from ..robot import Robot
@@ -40,6 +41,15 @@ def as_pose(pose) -> pin.SE3:
             return pin.SE3(as_matrix(m[:3, :3]), m[:3, 3].copy())
     raise WbikError("a pose is an SE3, a 4x4 homogeneous matrix or (position, quat_wxyz), "
                     f"got {shorten(pose)}")
+
+
+def checked_pose(pose) -> pin.SE3:
+    """``as_pose`` with the compiled kernel's check of an SE3 first (the per-tick path of a
+    moving target, in a third of the time); as_pose says what is wrong with the rest."""
+    if kernel.compiled is None:  # (a task unpickled where no kernel was built)
+        return as_pose(pose)
+    out = kernel.compiled.checked_pose(pose, RIGID_TOLERANCE, LARGEST)
+    return as_pose(pose) if out is None else out
 
 
 def _rigid(rows) -> bool:
@@ -103,10 +113,11 @@ class FrameTask(Task):
                                  as_weight(orientation_weight, 3, "orientation_weight")])
         super().__init__(name or frame, weight, gain, priority)
         self.target = pin.SE3.Identity()
+        self._compiled = kernel.active()  # (the compiled kernel checks an SE3 target)
 
     def set_target(self, pose) -> None:
         """Target pose in the world frame: SE3, 4x4 matrix or (position, quat_wxyz)."""
-        self.target = as_pose(pose)
+        self.target = checked_pose(pose) if self._compiled else as_pose(pose)
 
     def _target_from(self, conf: Configuration) -> None:
         self.target = conf.frame_pose(self.frame_id).copy()

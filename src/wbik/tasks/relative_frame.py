@@ -7,7 +7,8 @@ import pinocchio as pin
 
 from ..robot import Robot
 from .base import Task, as_robot, as_weight
-from .frame import as_pose
+from .. import kernel
+from .frame import as_pose, checked_pose
 
 
 class RelativeFrameTask(Task):
@@ -31,13 +32,14 @@ class RelativeFrameTask(Task):
                                  as_weight(orientation_weight, 3, "orientation_weight")])
         super().__init__(name or f"{frame}_in_{reference}", weight, gain, priority)
         self.target = pin.SE3.Identity()
+        self._compiled = kernel.active()  # (the compiled kernel checks an SE3 target)
 
     def value(self, conf) -> pin.SE3:
         return conf.frame_pose(self.reference_id).actInv(conf.frame_pose(self.frame_id))
 
     def set_target(self, pose) -> None:
         """Pose of frame i in frame j: SE3, 4x4 matrix or (position, quat_wxyz)."""
-        self.target = as_pose(pose)
+        self.target = checked_pose(pose) if self._compiled else as_pose(pose)
 
     def _target_from(self, conf) -> None:
         self.target = self.value(conf)
