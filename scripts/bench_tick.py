@@ -297,7 +297,7 @@ def cost_split(name: str, backend: str, ticks: int, warmup: int) -> dict:
     avoid.rows = _Timed(avoid.rows)
     build = stack.build = _Timed(stack.build)
     qp = solver.backend.solve = _Timed(solver.backend.solve)
-    step = stack.limit_step = _Timed(stack.limit_step)
+    step = stack.finish_step = _Timed(stack.finish_step)
     pair_d = scene.pair_distances = _Timed(scene.pair_distances)
     rows_in_d = []
     total = 0.0
@@ -323,7 +323,7 @@ def cost_split(name: str, backend: str, ticks: int, warmup: int) -> dict:
         "stack.build without collision rows": us(build.total - avoid.rows.total),
         "QP solve (backend.solve, all calls)": us(qp.total),
         "  QP calls per tick": qp.calls / ticks,
-        "step check (limit_step)": us(step.total),
+        "step check (finish_step)": us(step.total),
         "  of which pair_distances": us(pair_d.total),
         "rest (integrate, targets, report)": us(total - build.total - qp.total - step.total),
         "pairs within d_i per tick (mean)": float(np.mean(rows_in_d)) if rows_in_d else 0.0,

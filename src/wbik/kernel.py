@@ -1,11 +1,12 @@
-"""The compiled kernel (wbik._kernel) and which path a Stack takes: compiled or Python.
+"""The compiled kernel (wbik._kernel) and which path wbik takes: compiled or Python.
 
 ``pip install`` builds the kernel where a C++ compiler exists. It writes the rows of the
-tasks it knows (``COMPILED``) and forms H and g in one call per build, on the same Pinocchio
-model and data as the Python side. Every other task keeps its Python ``compute``, stacked beside
+tasks it knows (``compiled_kinds``) and forms H, g and the box in one call per build, on the
+same Pinocchio model and data as the Python side; it also integrates, evaluates IK iterates
+and contacts (docs/kernel.md). Every other task keeps its Python ``compute``, stacked beside
 the compiled rows. The Python path is the reference: it runs where the kernel is missing, was
 built against another pin version, or is switched off with the environment variable
-``WBIK_KERNEL=0`` (read when a Stack is built).
+``WBIK_KERNEL=0`` (read when a Stack, Configuration, solver, task or contact is built).
 """
 
 from __future__ import annotations
@@ -108,20 +109,25 @@ def task_rows(model, J, e, views):
     rows, python, start = _KERNEL.TaskRows(model, J, e), [], 0
     for view in views:
         task = view[0]
-        kind = kinds.get(type(task), "")
-        if kind:
-            rows.add_task(task, start, np.zeros(task.dim), kind, getattr(task, "frame_id", 0),
-                          getattr(task, "offset", np.zeros(3)), getattr(task, "axes", []))
-        else:
+        if not _add_task(rows, kinds, task, start, np.zeros(task.dim)):
             python.append(view)
         start += task.dim
     return rows, python
 
 
+def _add_task(rows, kinds, task, row: int, ff_scale) -> bool:
+    """Give the kernel a dense task at ``row``; whether it computes it (else Python does)."""
+    kind = kinds.get(type(task), "")
+    rows.add_task(task, row, ff_scale, kind, getattr(task, "frame_id", 0),
+                  getattr(task, "offset", np.zeros(3)), getattr(task, "axes", []))
+    return bool(kind)
+
+
 def stack_kernel(stack, model):
     """A StackKernel over the Stack's buffers, given the tasks and position limits it
-    compiles, or None when the kernel is off. The Stack evaluates the rest in Python: the
-    tasks whose ``compiled`` flag stays False, and the position box unless ``bounds``."""
+    compiles (their names added to ``stack.compiled``), or None when the kernel is off. The
+    Stack evaluates the rest in Python: the other tasks, and the position box unless the
+    kernel ``writes_bounds``."""
     if not active():
         return None
     from .constraints.limits import ConfigurationLimit
@@ -132,12 +138,9 @@ def stack_kernel(stack, model):
     kernel = _KERNEL.StackKernel(model, qp.A, qp.b, qp.H, qp.g, stack._scale_rows[:, 0].copy(),
                                  stack._scale_b, stack._h_diagonal, qp.lb, qp.ub,
                                  stack._rate_lb, stack._rate_ub)
-    for task, rows in ((t, qp.rows[t.name]) for t, _, _ in stack._dense):
-        kind = kinds.get(type(task), "")
-        kernel.add_task(task, rows.start, np.sqrt(task.weight) * (1.0 - task.gain), kind,
-                        getattr(task, "frame_id", 0), getattr(task, "offset", np.zeros(3)),
-                        getattr(task, "axes", []))
-        if kind:
+    for task, _, _ in stack._dense:  # every dense task: the kernel scales its rows
+        if _add_task(kernel, kinds, task, qp.rows[task.name].start,
+                     np.sqrt(task.weight) * (1.0 - task.gain)):
             stack.compiled.add(task.name)
     for task, e, scale, _ in stack._diagonal:
         if type(task) in (PostureTask, DampingTask):

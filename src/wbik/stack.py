@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .configuration import Configuration
 from . import kernel
+from .configuration import Configuration
 from .constraints.contact import Contact, StepEndCheck
 from .errors import UnknownNameError, WbikError, number
 from .qp import INF, QP, ConstraintRows
