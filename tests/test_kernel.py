@@ -202,7 +202,8 @@ def test_a_pose_target_is_checked_alike_on_both_paths(monkeypatch, robots, compi
         assert task.target is not pose and task.target.isApprox(pose, 0.0)
         for bad, message in [(pin.SE3(2.0 * np.eye(3), np.zeros(3)), "orthonormal"),
                              (pin.SE3(np.eye(3), np.array([np.nan, 0.0, 0.0])), "finite"),
-                             (pin.SE3(np.eye(3), np.array([1e300, 0.0, 0.0])), "magnitude")]:
+                             (pin.SE3(np.eye(3), np.array([1e300, 0.0, 0.0])), "magnitude"),
+                             (None, "a pose is an SE3")]:
             with pytest.raises(wbik.WbikError, match=message):
                 task.set_target(bad)
 

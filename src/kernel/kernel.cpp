@@ -549,10 +549,10 @@ NB_MODULE(_kernel, m) {
   m.doc() = "wbik's compiled kernel: a Stack's compiled task rows and its QP, one call per build";
   m.attr("PIN_VERSION") = WBIK_PIN_VERSION;
   m.def("contact_residual", &contact_residual, nb::arg("conf"), nb::arg("frame"),
-        nb::arg("pose"), nb::arg("surface"), nb::arg("jlog_identity"), nb::arg("J"));
+        nb::arg("pose").none(), nb::arg("surface"), nb::arg("jlog_identity"), nb::arg("J"));
   m.def("step_end_error", &step_end_error, nb::arg("model"), nb::arg("data"), nb::arg("q"),
         nb::arg("dq"), nb::arg("frames"), nb::arg("poses"), nb::arg("surface"));
-  m.def("checked_pose", &checked_pose, nb::arg("pose"), nb::arg("tolerance"),
+  m.def("checked_pose", &checked_pose, nb::arg("pose").none(), nb::arg("tolerance"),
         nb::arg("largest"));
   m.def("clip", &clip, nb::arg("x"), nb::arg("lb"), nb::arg("ub"), nb::arg("out"));
   nb::class_<Integrator>(m, "Integrator")
