@@ -74,24 +74,30 @@ def load(name):
 @needs_kernel
 @pytest.mark.parametrize("name", sorted(ROBOTS))
 def test_the_kernels_qp_equals_the_python_qp(monkeypatch, name):
+    """A, b, H, g and the box (position limits with a margin, velocity limits)."""
     robot = load(name)
     rng = np.random.default_rng(7)
     qps = {}
     for compiled in (True, False):
         tasks = every_task(robot, ROBOTS[name], np.random.default_rng(1))
-        stack = on_path(monkeypatch, compiled, lambda: wbik.Stack(robot.nv, tasks))  # noqa: B023
+        limits = [wbik.ConfigurationLimit(robot, margin=0.01), wbik.VelocityLimit(robot)]
+        stack = on_path(monkeypatch, compiled,
+                        lambda: wbik.Stack(robot.nv, tasks, limits))  # noqa: B023
         assert (stack._kernel is not None) == compiled
+        assert stack._python_bounds != compiled  # (the joint box: the kernel's too)
         conf = wbik.Configuration(robot)
         qps[compiled] = []
-        for q in [random_configuration(robot, rng) for _ in range(5)]:
+        for k, q in enumerate([random_configuration(robot, rng) for _ in range(5)]):
             conf.update(q)
-            qp = stack.build(conf, 0.01)
-            qps[compiled].append([a.copy() for a in (qp.A, qp.b, qp.H, qp.g)])
+            qp = stack.build(conf, 0.01 if k < 3 else 0.002)  # (a new dt: new rate bounds)
+            qps[compiled].append([a.copy() for a in (qp.A, qp.b, qp.H, qp.g, qp.lb, qp.ub)])
         rng = np.random.default_rng(7)  # the same configurations on the other path
     for ours, reference in zip(qps[True], qps[False]):
-        for x, ref, what in zip(ours, reference, ("A", "b", "H", "g")):
+        for x, ref, what in zip(ours[:4], reference[:4], ("A", "b", "H", "g")):
             scale = max(1.0, np.max(np.abs(ref)))
             assert np.max(np.abs(x - ref)) <= 1e-12 * scale, (name, what)
+        for x, ref in zip(ours[4:], reference[4:]):  # the box: the same operations, exactly
+            assert np.array_equal(x, ref) and np.sum(np.abs(ref) < 1.0) >= 6, name
 
 
 @needs_kernel
