@@ -1,9 +1,11 @@
-// wbik._kernel: one call per build writes the rows of the compiled tasks and forms the
-// least-squares QP of a Stack (see wbik/stack.py for the formulas, which this mirrors).
+// wbik._kernel: the per-tick and per-iterate work of wbik in one call each (docs/kernel.md).
+// StackKernel writes the rows of the compiled tasks and forms the least-squares QP of a Stack
+// and its box (wbik/stack.py gives the formulas, which this mirrors); TaskRows evaluates an
+// iterate of converged IK; Integrator steps a Configuration; the free functions serve
+// contacts, pose targets and the step's clip.
 //
 // The kernel works on the very pinocchio::Model and Data that wbik's Python side holds (taken
-// from Pinocchio's boost.python objects, never copied): the kinematics pass stays the
-// Configuration's, and the kernel only reads it.
+// from Pinocchio's boost.python objects, never copied or rebuilt).
 
 #include <boost/python.hpp>
 
