@@ -56,6 +56,35 @@ Values values(nb::handle obj, size_t size, const char *what) {
   return v;
 }
 
+// Frame indices the model has, or a ValueError.
+void check_frames(const Model &model, const std::vector<Eigen::Index> &frames) {
+  for (Eigen::Index f : frames)
+    if (f < 0 || f >= Eigen::Index(model.nframes))
+      throw nb::value_error("frame index out of range");
+}
+
+// The kinematics pass of Configuration.update_kinematics: all joint Jacobians (with the
+// forward kinematics), then the placements of `frames`, or of every frame when empty.
+template <class Vector>
+void kinematics_pass(const Model &model, Data &data, const Eigen::MatrixBase<Vector> &q,
+                     const std::vector<Eigen::Index> &frames) {
+  pinocchio::computeJointJacobians(model, data, q);
+  if (frames.empty()) {
+    pinocchio::updateFramePlacements(model, data);
+  } else {
+    for (Eigen::Index f : frames)
+      pinocchio::updateFramePlacement(model, data, pinocchio::FrameIndex(f));
+  }
+}
+
+// A new numpy vector of n values (owned by it), and `out` pointing at them to be filled.
+nb::object new_vector(size_t n, double *&out) {
+  out = new double[n];
+  nb::capsule owner(out, [](void *p) noexcept { delete[] static_cast<double *>(p); });
+  const size_t shape[1] = {n};
+  return nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<1>>(out, 1, shape, owner));
+}
+
 enum class Kind { Python, Pose, Position, Orientation, Com };
 
 // A dense task's rows of A and b. The kernel writes them itself for a compiled kind (else
@@ -94,11 +123,14 @@ struct PositionLimit {  // lower - q <= dq <= upper - q on the limited joints, i
 // build starts from.
 class TaskRows {
  public:
-  TaskRows(nb::object model, Buffer A, Buffer b)
+  // frames: those whose placements evaluate() updates (all when empty)
+  TaskRows(nb::object model, Buffer A, Buffer b, std::vector<Eigen::Index> frames = {})
       : model_obj_(model), model_(&wrapped<Model>(model, "a pin.Model")), A_buf_(A), b_buf_(b),
-        m_(A.ndim() == 2 ? A.shape(0) : 0), nv_(model_->nv), J6_(6, model_->nv) {
+        m_(A.ndim() == 2 ? A.shape(0) : 0), nv_(model_->nv), frames_(std::move(frames)),
+        J6_(6, model_->nv) {
     if (A.ndim() != 2 || A.shape(1) != size_t(nv_) || b.size() != size_t(m_))
       throw nb::value_error("TaskRows: buffers of inconsistent shapes");
+    check_frames(*model_, frames_);
   }
 
   // A dense task at rows [row, row + dim): kind "pose", "position", "orientation", "com",
@@ -132,22 +164,13 @@ class TaskRows {
     blocks_.push_back(std::move(k));
   }
 
-  // The kinematics pass at conf.q (all joint Jacobians, then `frames`, or all frames when
-  // empty) and the raw rows of the compiled tasks: one iterate of converged IK.
-  void evaluate(nb::handle conf, std::vector<Eigen::Index> frames) {
+  // The kinematics pass at conf.q and the raw rows of the compiled tasks: one iterate of
+  // converged IK.
+  void evaluate(nb::handle conf) {
     Data &data = use(conf);
     Values q = values(conf.attr("q"), size_t(model_->nq), "q");
-    pinocchio::computeJointJacobians(*model_, data, Eigen::Map<const Eigen::VectorXd>(q.data(),
-                                                                                 model_->nq));
-    if (frames.empty()) {
-      pinocchio::updateFramePlacements(*model_, data);
-    } else {
-      for (Eigen::Index f : frames) {
-        if (f < 0 || f >= Eigen::Index(model_->nframes))
-          throw nb::value_error("frame index out of range");
-        pinocchio::updateFramePlacement(*model_, data, pinocchio::FrameIndex(f));
-      }
-    }
+    kinematics_pass(*model_, data, Eigen::Map<const Eigen::VectorXd>(q.data(), model_->nq),
+                    frames_);
     RowMap A(A_buf_.data(), m_, nv_);
     VectorMap b(b_buf_.data(), m_);
     for (Block &k : blocks_)
@@ -233,6 +256,7 @@ class TaskRows {
   const Model *model_;
   Buffer A_buf_, b_buf_;
   Eigen::Index m_, nv_;
+  std::vector<Eigen::Index> frames_;
   std::vector<Block> blocks_;
   Data::Matrix6x J6_;
   Eigen::Matrix<double, 6, 6> Jlog6_;
@@ -405,9 +429,7 @@ class Integrator {
       throw nb::value_error("Integrator: limits of inconsistent sizes");
     for (Eigen::Index k : limited_)
       if (k < 0 || k >= model_.nq) throw nb::value_error("Integrator: index out of range");
-    for (Eigen::Index f : frames_)
-      if (f < 0 || f >= Eigen::Index(model_.nframes))
-        throw nb::value_error("Integrator: frame out of range");
+    check_frames(model_, frames_);
     lower_ = Eigen::Map<const Eigen::VectorXd>(lower.data(), lower.size());
     upper_ = Eigen::Map<const Eigen::VectorXd>(upper.data(), upper.size());
   }
@@ -417,8 +439,8 @@ class Integrator {
     if (q.size() != size_t(model_.nq) || v.size() != size_t(model_.nv))
       throw nb::value_error("Integrator: q or v of the wrong size");
     const Eigen::Map<const Eigen::VectorXd> q0(q.data(), model_.nq);
-    double *out = new double[model_.nq];
-    nb::capsule owner(out, [](void *p) noexcept { delete[] static_cast<double *>(p); });
+    double *out;
+    nb::object q_new = new_vector(size_t(model_.nq), out);
     Eigen::Map<Eigen::VectorXd> q1(out, model_.nq);
     pinocchio::integrate(model_, q0, Eigen::Map<const Eigen::VectorXd>(v.data(), model_.nv), q1);
     if (!std::isfinite(q1.squaredNorm())) return nb::none();
@@ -427,15 +449,8 @@ class Integrator {
       const double old = q0[k];
       q1[k] = std::min(std::max(q1[k], std::min(lower_[i], old)), std::max(upper_[i], old));
     }
-    pinocchio::computeJointJacobians(model_, data_, q1);
-    if (frames_.empty()) {
-      pinocchio::updateFramePlacements(model_, data_);
-    } else {
-      for (Eigen::Index f : frames_)
-        pinocchio::updateFramePlacement(model_, data_, pinocchio::FrameIndex(f));
-    }
-    const size_t shape[1] = {size_t(model_.nq)};
-    return nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<1>>(out, 1, shape, owner));
+    kinematics_pass(model_, data_, q1, frames_);
+    return q_new;
   }
 
  private:
@@ -459,8 +474,8 @@ nb::object contact_residual(nb::handle conf, Eigen::Index frame, nb::handle pose
   if (frame < 0 || frame >= Eigen::Index(model.nframes) || J.ndim() != 2 ||
       J.shape(0) != size_t(dim) || J.shape(1) != size_t(model.nv))
     throw nb::value_error("contact_residual: frame or J of the wrong shape");
-  double *out = new double[dim];
-  nb::capsule owner(out, [](void *p) noexcept { delete[] static_cast<double *>(p); });
+  double *out;
+  nb::object e_new = new_vector(size_t(dim), out);
   Eigen::Map<Eigen::VectorXd> e(out, dim);
   RowMap Jm(J.data(), dim, model.nv);
   Data::Matrix6x J6 = Data::Matrix6x::Zero(6, model.nv);
@@ -481,8 +496,7 @@ nb::object contact_residual(nb::handle conf, Eigen::Index frame, nb::handle pose
     pinocchio::getFrameJacobian(model, data, f, pinocchio::LOCAL_WORLD_ALIGNED, J6);
     Jm = J6.topRows<3>();
   }
-  const size_t shape[1] = {size_t(dim)};
-  return nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<1>>(out, 1, shape, owner));
+  return e_new;
 }
 
 // How far the holding contacts would end off their poses after the step (StepEndCheck):
@@ -501,9 +515,8 @@ double step_end_error(nb::handle model_obj, nb::handle data_obj, Values q, Value
                        Eigen::Map<const Eigen::VectorXd>(dq.data(), model.nv), q_end);
   pinocchio::forwardKinematics(model, data, q_end);
   double worst = 0.0;
+  check_frames(model, frames);
   for (size_t i = 0; i < frames.size(); ++i) {
-    if (frames[i] < 0 || frames[i] >= Eigen::Index(model.nframes))
-      throw nb::value_error("step_end_error: frame out of range");
     const pinocchio::SE3 &placement =
         pinocchio::updateFramePlacement(model, data, pinocchio::FrameIndex(frames[i]));
     const auto &pose = wrapped<pinocchio::SE3>(poses[i], "an SE3 pose");
@@ -564,11 +577,12 @@ NB_MODULE(_kernel, m) {
            nb::arg("upper"), nb::arg("frames"))
       .def("__call__", &Integrator::operator(), nb::arg("q"), nb::arg("v"));
   nb::class_<TaskRows>(m, "TaskRows")
-      .def(nb::init<nb::object, Buffer, Buffer>(), nb::arg("model"), nb::arg("A"), nb::arg("b"))
+      .def(nb::init<nb::object, Buffer, Buffer, std::vector<Eigen::Index>>(), nb::arg("model"),
+           nb::arg("A"), nb::arg("b"), nb::arg("frames"))
       .def("add_task", &TaskRows::add_task, nb::arg("task"), nb::arg("row"),
            nb::arg("ff_scale"), nb::arg("kind"), nb::arg("frame"), nb::arg("offset"),
            nb::arg("axes"))
-      .def("evaluate", &TaskRows::evaluate, nb::arg("conf"), nb::arg("frames"));
+      .def("evaluate", &TaskRows::evaluate, nb::arg("conf"));
   nb::class_<StackKernel, TaskRows>(m, "StackKernel")
       .def(nb::init<nb::object, Buffer, Buffer, Buffer, Buffer, Values, Values, Values, Buffer,
                     Buffer, Values, Values>(),

@@ -125,8 +125,7 @@ class _Residual:
         # the compiled kernel (wbik.kernel), when active: the kinematics pass and the rows of
         # the tasks it knows in one call; the others computed here after it
         self.rows, self.python_views = (None, self.views) if model is None else \
-            kernel.task_rows(model, self.J, self.e, self.views)
-        self.frames = sorted(set(frames))
+            kernel.task_rows(model, self.J, self.e, self.views, frames)
         self.sqrt_w = sqrt_w
         if np.all(sqrt_w == 1.0):  # unit weights: the weighted residual is the residual
             self.b, self.sqrt_w = self.e, None
@@ -136,7 +135,7 @@ class _Residual:
         conf.q = q  # trusted: the solver keeps q finite and of the right size
         if self.rows is not None:
             conf.kinematics_updated()  # (first: the kernel's CoM, if it computes one, holds)
-            self.rows.evaluate(conf, self.frames)
+            self.rows.evaluate(conf)
         else:
             conf.update_kinematics()
         for task, e, J in self.python_views:

@@ -86,27 +86,15 @@ def integrator(conf, limited, frames):
     return _KERNEL.Integrator(conf.model, conf.data, limited, robot.lower, robot.upper, frames)
 
 
-def clipper():
-    """``clip(x, lb, ub, out) -> bool``: out = x clipped into the box, False when x is not
-    finite; the kernel's when active, else numpy's."""
-    return _KERNEL.clip if active() else _clip
-
-
-def _clip(x, lb, ub, out) -> bool:
-    if x is None or not np.isfinite(x.sum()):
-        return False
-    np.minimum(np.maximum(x, lb, out=out), ub, out=out)
-    return True
-
-
-def task_rows(model, J, e, views):
+def task_rows(model, J, e, views, frames):
     """TaskRows writing the raw rows of the compiled tasks among ``views`` ([(task, e, J)]
-    over the buffers J and e) at each ``evaluate(conf, frames)``, after the kinematics pass;
-    and the views left to Python. (None, views) on the Python path."""
+    over the buffers J and e) at each ``evaluate(conf)``, after the kinematics pass (which
+    updates ``frames``, or all when empty); and the views left to Python. (None, views) on
+    the Python path."""
     if not active():
         return None, list(views)
     kinds = compiled_kinds()
-    rows, python, start = _KERNEL.TaskRows(model, J, e), [], 0
+    rows, python, start = _KERNEL.TaskRows(model, J, e, list(frames)), [], 0
     for view in views:
         task = view[0]
         if not _add_task(rows, kinds, task, start, np.zeros(task.dim)):

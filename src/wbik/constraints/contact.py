@@ -332,16 +332,18 @@ class StepEndCheck:
         if not holding:
             return dq
         model, trial = self.model, self._trial
-        if self._compiled:
+        if self._compiled:  # (the kernel integrates on its side)
             worst = kernel.compiled.step_end_error(model, trial.data, conf.q, dq,
                                                    [c.frame_id for c in holding],
                                                    [c.pose for c in holding],
                                                    [c.type == "surface" for c in holding])
+            if worst <= PROJECTION_TOLERANCE:
+                return dq
+            q_end = pin.integrate(model, conf.q, dq)
         else:
-            worst = self._step_end_worst(holding, pin.integrate(model, conf.q, dq))
-        if worst <= PROJECTION_TOLERANCE:
-            return dq
-        q_end = pin.integrate(model, conf.q, dq)
+            q_end = pin.integrate(model, conf.q, dq)
+            if self._step_end_worst(holding, q_end) <= PROJECTION_TOLERANCE:
+                return dq
         trial.q = q_end  # (finite: integrated from a checked q and a finite step)
         trial.update_kinematics()  # the Jacobians at the step's end
         m = sum(c.dim for c in holding)

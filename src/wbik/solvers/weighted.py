@@ -11,7 +11,7 @@ from ..configuration import Configuration
 from ..errors import number
 from ..stack import Stack
 from .backends import make_backend
-from .elastic import solve_constrained
+from .elastic import finite, solve_constrained
 from .report import LevelReport, StepReport, active_bounds
 
 DEFAULT_BACKEND = "daqp"
@@ -20,6 +20,13 @@ DEFAULT_BACKEND = "daqp"
 def check_dt(dt: float) -> None:
     """A tick length must be a finite number > 0 s (not a boolean)."""
     number(dt, "dt", low=0.0, low_open=True)
+
+
+def _clip(x, lb, ub, out) -> bool:
+    if not finite(x):
+        return False
+    np.minimum(np.maximum(x, lb, out=out), ub, out=out)
+    return True
 
 
 class WeightedSolver:
@@ -37,7 +44,8 @@ class WeightedSolver:
         self.report = StepReport()
         self.failures = 0
         self._dq = np.zeros(stack.nv)
-        self._clip = kernel.clipper()
+        # x clipped into the box, False when x is not finite: the kernel's when active
+        self._clip = kernel.compiled.clip if kernel.active() else _clip
         self._dt = None  # the last dt checked
 
     def solve(self, conf: Configuration, dt: float) -> np.ndarray:
