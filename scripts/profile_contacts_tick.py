@@ -128,7 +128,7 @@ def standalone(name: str, repeat: int = 2000) -> dict[str, float]:
     stack, backend, conf = bench.solver.stack, bench.solver.backend, bench.conf
     qp = stack.build(conf, ts.DT)
     rows = qp.constraints
-    daqp_solve, settings = backend._solve, backend._settings
+    daqp_solve = backend._solve  # (the kernel's call of daqp's C solver, or daqp.solve)
     out, cases = {}, {}
 
     def clock(label, fn):  # timed below, all cases interleaved call by call
@@ -138,7 +138,7 @@ def standalone(name: str, repeat: int = 2000) -> dict[str, float]:
     nv = stack.nv
     box_A, box_sense = np.zeros((0, nv)), np.zeros(nv, dtype=np.intc)
     clock("daqp box only (H, g, lb, ub)",
-          lambda: daqp_solve(qp.H, qp.g, box_A, qp.ub, qp.lb, box_sense, **settings))
+          lambda: daqp_solve(qp.H, qp.g, box_A, qp.ub, qp.lb, box_sense))
     clock("DaqpBackend.solve box only", lambda: backend.solve(qp.H, qp.g, qp.lb, qp.ub))
     clock("Stack.build (whole)", lambda: stack.build(conf, ts.DT))
     if rows is None:
@@ -151,18 +151,18 @@ def standalone(name: str, repeat: int = 2000) -> dict[str, float]:
     sense = np.zeros(nv + len(C) + len(E), dtype=np.intc)
     sense[nv + len(C):] = 5
     clock(f"daqp box + {len(C)} ineq + {len(E)} eq rows",
-          lambda: daqp_solve(qp.H, qp.g, A, upper, lower, sense, **settings))
+          lambda: daqp_solve(qp.H, qp.g, A, upper, lower, sense))
     A_e = E
     sense_e = np.zeros(nv + len(E), dtype=np.intc)
     sense_e[nv:] = 5
     up_e, lo_e = np.concatenate([qp.ub, f]), np.concatenate([qp.lb, f])
     clock(f"daqp box + {len(E)} eq rows (no polygon)",
-          lambda: daqp_solve(qp.H, qp.g, A_e, up_e, lo_e, sense_e, **settings))
+          lambda: daqp_solve(qp.H, qp.g, A_e, up_e, lo_e, sense_e))
     A_i = C
     sense_i = np.zeros(nv + len(C), dtype=np.intc)
     up_i, lo_i = np.concatenate([qp.ub, up]), np.concatenate([qp.lb, lo])
     clock(f"daqp box + {len(C)} ineq rows (no contacts)",
-          lambda: daqp_solve(qp.H, qp.g, A_i, up_i, lo_i, sense_i, **settings))
+          lambda: daqp_solve(qp.H, qp.g, A_i, up_i, lo_i, sense_i))
     clock("DaqpBackend.solve with rows (incl. vstack / concatenate)",
           lambda: backend.solve(qp.H, qp.g, qp.lb, qp.ub, C, lo, up, E, f))
     clock("_stacked (elastic.py)", lambda: _stacked(rows, None, None))

@@ -264,6 +264,90 @@ def test_a_run_sensitive_to_round_off_departs_no_more_than_round_off_moves_it(mo
     assert np.max(np.abs(ours - reference)) <= 10 * sensitivity
 
 
+def random_qp(rng, n, rows, equalities, box=True):
+    """A strictly convex QP in daqp.solve's arguments (H, g, A, upper, lower, sense)."""
+    M = rng.normal(size=(n, n))
+    H, g = M @ M.T + 0.1 * np.eye(n), rng.normal(size=n)
+    A = rng.normal(size=(rows, n))
+    ms = n if box else 0
+    lower = -rng.uniform(0.01, 1.0, ms + rows)
+    upper = rng.uniform(0.01, 1.0, ms + rows)
+    sense = np.zeros(ms + rows, dtype=np.intc)
+    if equalities:
+        sense[-equalities:] = 5
+        upper[-equalities:] = lower[-equalities:] = rng.normal(scale=0.1, size=equalities)
+    return H, g, A, upper, lower, sense
+
+
+@needs_kernel
+@pytest.mark.parametrize("shape", [(6, 0, 0, True), (38, 0, 0, True), (12, 8, 0, True),
+                                   (38, 12, 12, True), (7, 5, 2, False)])
+@pytest.mark.parametrize("settings", [(1e-10, -1.0), (1e-10, -1e-6)])
+def test_the_kernels_call_of_daqp_gives_daqps_own_numbers(shape, settings):
+    """The kernel calls daqp's C solver itself: bit for bit what daqp.solve returns, at the
+    settings wbik uses, and None where daqp fails (an empty box)."""
+    assert kernel._DAQP_MISSING == ""
+    ours, theirs = kernel.compiled_daqp(*settings), kernel.python_daqp(*settings)
+    rng = np.random.default_rng(shape[0] + shape[1])
+    for _ in range(20):
+        qp = random_qp(rng, *shape)
+        x, reference = ours(*qp), theirs(*qp)
+        assert reference is not None and np.array_equal(x, reference)
+        assert np.min(qp[3] - np.concatenate([x[: len(qp[3]) - len(qp[2])], qp[2] @ x])) > -1e-9
+    H, g, A, upper, lower, sense = random_qp(rng, *shape)
+    lower[0], upper[0] = 1.0, -1.0  # infeasible
+    assert ours(H, g, A, upper, lower, sense) is None is theirs(H, g, A, upper, lower, sense)
+    with pytest.raises(ValueError, match="inconsistent shapes"):
+        ours(H, g[:-1], A, upper, lower, sense)
+
+
+def test_another_daqp_is_called_through_python_and_said_so(monkeypatch):
+    """The kernel declares daqp 0.11.0's C structs: another daqp version is never called
+    from C++ (its structs may differ), only through its Python solve, and the status says
+    why."""
+    if kernel._KERNEL is None:
+        pytest.skip(f"kernel {kernel._MISSING}")
+    monkeypatch.setattr(kernel.importlib.metadata, "version", lambda name: "0.12.0")
+    why = kernel._bind_daqp(kernel._KERNEL)
+    assert "daqp 0.12.0 is installed" in why and "0.11.0" in why
+    monkeypatch.setattr(kernel, "_DAQP_MISSING", why)
+    assert kernel.compiled_daqp() is None and "daqp through Python" in kernel.status()
+    H, g, A, upper, lower, sense = random_qp(np.random.default_rng(3), 6, 0, 0)
+    assert kernel.daqp_solver()(H, g, A, upper, lower, sense) is not None
+
+
+@needs_kernel
+def test_a_weighted_tick_is_one_kernel_call_where_the_stack_allows_it(monkeypatch, robots):
+    """Every task and the box compiled, no general rows, daqp: build, solve and clip in one
+    call, the same step as building and solving apart; a Python-only task, general rows or
+    another back end take the separate calls."""
+    robot = robots("panda")
+    monkeypatch.setenv("WBIK_KERNEL", "1")
+    limits = [wbik.ConfigurationLimit(robot), wbik.VelocityLimit(robot)]
+    hand = wbik.FrameTask(robot, "panda_hand", 1.0, 1.0)
+    stack = wbik.Stack(robot.nv, [hand, wbik.PostureTask(robot, 1e-3)], limits)
+    one, apart = wbik.WeightedSolver(stack), wbik.WeightedSolver(stack)
+    apart._one_call = None
+    assert stack.one_call and one._one_call is not None
+    conf = wbik.Configuration(robot)
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        conf.update(random_configuration(robot, rng))
+        hand.set_target(pin.SE3(np.eye(3), rng.uniform(-0.6, 0.6, 3)))
+        dq = one.solve(conf, 0.01)
+        lb, ub = stack.qp.lb.copy(), stack.qp.ub.copy()
+        assert one.report.ok and np.array_equal(dq, apart.solve(conf, 0.01))
+        assert np.all(dq >= lb) and np.all(dq <= ub) and np.any(dq == ub) | np.any(dq == lb)
+    look = wbik.LookAtTask(robot, "panda_hand", axis=(0, 0, 1))
+    assert not wbik.Stack(robot.nv, [hand, look], limits).one_call
+    obstacle = wbik.Obstacle("ball", "sphere", pin.SE3(np.eye(3), np.array([0.5, 0, 0.5])),
+                             radius=0.05)
+    avoid = wbik.CollisionAvoidance(wbik.CollisionScene(robot, [obstacle],
+                                                        self_collision=False))
+    assert not wbik.Stack(robot.nv, [hand], [*limits, avoid]).one_call
+    assert wbik.WeightedSolver(stack, "proxsuite")._one_call is None
+
+
 def test_switched_off_the_python_path_runs_and_says_so(monkeypatch, robots):
     robot = robots("panda")
     monkeypatch.setenv("WBIK_KERNEL", "0")
@@ -292,7 +376,7 @@ def test_wbik_version_says_which_path_runs(switch):
     if switch == "0":
         assert "Python path: compiled kernel switched off (WBIK_KERNEL=0)" in res.stdout
     elif kernel._KERNEL is not None:
-        assert f"(compiled kernel, pin {pin.__version__})" in res.stdout
+        assert f"(compiled kernel, pin {pin.__version__}, daqp 0.11.0)" in res.stdout
     else:
         assert "Python path" in res.stdout
 

@@ -2,7 +2,8 @@
 // StackKernel writes the rows of the compiled tasks and forms the least-squares QP of a Stack
 // and its box (wbik/stack.py gives the formulas, which this mirrors); TaskRows evaluates an
 // iterate of converged IK; Integrator steps a Configuration; the free functions serve
-// contacts, pose targets and the step's clip.
+// contacts, pose targets and the step's clip; Daqp calls daqp's C solver (daqp_abi.h), which
+// StackKernel.solve uses for a whole tick in one call.
 //
 // The kernel works on the very pinocchio::Model and Data that wbik's Python side holds (taken
 // from Pinocchio's boost.python objects, never copied or rebuilt).
@@ -22,7 +23,12 @@
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
 
+#include "daqp_abi.h"
+
+#include <dlfcn.h>
+
 #include <algorithm>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -38,6 +44,7 @@ using Rotation = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
 // numpy arrays the Stack owns (C order), written in place
 using Buffer = nb::ndarray<double, nb::c_contig, nb::device::cpu>;
 using Values = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
+using Flags = nb::ndarray<const int, nb::c_contig, nb::device::cpu>;
 
 namespace {
 
@@ -84,6 +91,76 @@ nb::object new_vector(size_t n, double *&out) {
   const size_t shape[1] = {n};
   return nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<1>>(out, 1, shape, owner));
 }
+
+// out = x clipped into [lb, ub]; false (out untouched) when x holds NaN or infinity.
+bool clip_into(const double *x, const double *lb, const double *ub, double *out, size_t n) {
+  for (size_t i = 0; i < n; ++i)
+    if (!std::isfinite(x[i])) return false;
+  for (size_t i = 0; i < n; ++i) out[i] = std::min(std::max(x[i], lb[i]), ub[i]);
+  return true;
+}
+
+// daqp's C functions, resolved by bind_daqp in the daqp module Python has imported
+DaqpQuadprog daqp_quadprog = nullptr;
+DaqpDefaultSettings daqp_default_settings = nullptr;
+
+// Resolve daqp's functions in its extension module at `path` (already loaded by `import
+// daqp`: RTLD_NOLOAD never loads a second copy); whether they were found.
+bool bind_daqp(const std::string &path) {
+  void *module = dlopen(path.c_str(), RTLD_NOW | RTLD_NOLOAD);
+  if (module == nullptr) return false;
+  auto solve = reinterpret_cast<DaqpQuadprog>(dlsym(module, "daqp_quadprog"));
+  auto defaults = reinterpret_cast<DaqpDefaultSettings>(dlsym(module, "daqp_default_settings"));
+  if (solve == nullptr || defaults == nullptr) return false;
+  daqp_quadprog = solve;
+  daqp_default_settings = defaults;
+  return true;
+}
+
+// daqp's solve with fixed settings (daqp's defaults but primal_tol and eps_prox), called as
+// daqp.solve is: minimise 1/2 x'Hx + g'x subject to lower <= [x[:ms]; A x] <= upper, where
+// ms = len(upper) - rows of A are simple bounds and sense 5 marks an equality.
+class Daqp {
+ public:
+  Daqp(double primal_tol, double eps_prox) {
+    if (daqp_quadprog == nullptr) throw std::runtime_error("daqp's C functions are not bound");
+    daqp_default_settings(&settings_);
+    settings_.primal_tol = primal_tol;
+    settings_.eps_prox = eps_prox;
+  }
+
+  // x as a new array, or None unless daqp's exitflag > 0.
+  nb::object operator()(Values H, Values g, Values A, Values upper, Values lower, Flags sense) {
+    const size_t n = g.size(), m = upper.size();
+    const size_t rows = A.ndim() == 2 ? A.shape(0) : 0;
+    if (H.size() != n * n || A.ndim() != 2 || (rows && A.shape(1) != n) || lower.size() != m ||
+        sense.size() != m || rows > m || m - rows > n)
+      throw nb::value_error("daqp: arrays of inconsistent shapes");
+    double *x;
+    nb::object out = new_vector(n, x);
+    const int flag = solve(H.data(), g.data(), rows ? A.data() : nullptr, upper.data(),
+                           lower.data(), sense.data(), int(n), int(m), int(m - rows), x);
+    return flag > 0 ? out : nb::none();
+  }
+
+  // daqp's exitflag (> 0: solved, x written).
+  int solve(const double *H, const double *g, const double *A, const double *upper,
+            const double *lower, const int *sense, int n, int m, int ms, double *x) {
+    lam_.resize(std::max(m, 1));
+    DAQPProblem problem{n, m, ms, const_cast<double *>(H), const_cast<double *>(g),
+                        const_cast<double *>(A), const_cast<double *>(upper),
+                        const_cast<double *>(lower), const_cast<int *>(sense), nullptr, 0, 0};
+    DAQPResult result{};
+    result.x = x;
+    result.lam = lam_.data();
+    daqp_quadprog(&result, &problem, &settings_);
+    return result.exitflag;
+  }
+
+ private:
+  DAQPSettings settings_;
+  std::vector<double> lam_;  // the multipliers (unused)
+};
 
 enum class Kind { Python, Pose, Position, Orientation, Com };
 
@@ -306,6 +383,22 @@ class StackKernel : public TaskRows {
 
   bool writes_bounds() const { return bounds_; }
 
+  // A whole tick of a stack whose every task and box the kernel writes and which has no
+  // general rows: build, daqp over the box, and the step clipped into the box (solver
+  // tolerances let it creep ~1e-6 past a bound) into dq. daqp's exitflag (> 0: dq written),
+  // or 0 when its solution is not finite (dq untouched).
+  int solve(nb::handle conf, double dt, Daqp &daqp, Buffer dq) {
+    if (dq.size() != size_t(nv_)) throw nb::value_error("StackKernel.solve: dq of the wrong size");
+    build(conf, dt);
+    x_.resize(size_t(nv_));
+    box_sense_.resize(size_t(nv_), 0);
+    const int n = int(nv_);
+    const int flag = daqp.solve(H_buf_.data(), g_buf_.data(), nullptr, ub_buf_.data(),
+                                lb_buf_.data(), box_sense_.data(), n, n, n, x_.data());
+    if (flag <= 0) return flag;
+    return clip_into(x_.data(), lb_buf_.data(), ub_buf_.data(), dq.data(), size_t(n)) ? flag : 0;
+  }
+
   // Rows of the compiled tasks at conf's kinematics (raw: e and J), then for all rows:
   // A <- sqrt(W) A, b <- sqrt(W) gain e - dt sqrt(W) (1 - gain) v*, H = A^T A + diag, g = A^T b;
   // then the compiled diagonal tasks' share of g, and the box when its limits were added.
@@ -413,6 +506,8 @@ class StackKernel : public TaskRows {
   std::vector<PositionLimit> limits_;
   bool bounds_ = false;
   Eigen::VectorXd difference_;
+  std::vector<double> x_;       // solve's scratch: daqp's solution
+  std::vector<int> box_sense_;  // solve's: the box as inequalities
 };
 
 // q (+) v on the manifold, each limited joint kept no further outside its range than it was
@@ -550,12 +645,7 @@ bool clip(Values x, Values lb, Values ub, Buffer out) {
   const size_t n = x.size();
   if (lb.size() != n || ub.size() != n || out.size() != n)
     throw nb::value_error("clip: arrays of inconsistent sizes");
-  const double *xs = x.data(), *l = lb.data(), *u = ub.data();
-  for (size_t i = 0; i < n; ++i)
-    if (!std::isfinite(xs[i])) return false;
-  double *o = out.data();
-  for (size_t i = 0; i < n; ++i) o[i] = std::min(std::max(xs[i], l[i]), u[i]);
-  return true;
+  return clip_into(x.data(), lb.data(), ub.data(), out.data(), n);
 }
 
 }  // namespace
@@ -570,6 +660,12 @@ NB_MODULE(_kernel, m) {
   m.def("checked_pose", &checked_pose, nb::arg("pose").none(), nb::arg("tolerance"),
         nb::arg("largest"));
   m.def("clip", &clip, nb::arg("x"), nb::arg("lb"), nb::arg("ub"), nb::arg("out"));
+  m.attr("DAQP_VERSION") = DAQP_ABI_VERSION;
+  m.def("bind_daqp", &bind_daqp, nb::arg("path"));
+  nb::class_<Daqp>(m, "Daqp")
+      .def(nb::init<double, double>(), nb::arg("primal_tol"), nb::arg("eps_prox"))
+      .def("__call__", &Daqp::operator(), nb::arg("H"), nb::arg("g"), nb::arg("A"),
+           nb::arg("upper"), nb::arg("lower"), nb::arg("sense"));
   nb::class_<Integrator>(m, "Integrator")
       .def(nb::init<nb::object, nb::object, std::vector<Eigen::Index>, Values, Values,
                     std::vector<Eigen::Index>>(),
@@ -594,5 +690,7 @@ NB_MODULE(_kernel, m) {
       .def("add_position_limit", &StackKernel::add_position_limit, nb::arg("v"), nb::arg("q"),
            nb::arg("lower"), nb::arg("upper"))
       .def("build", &StackKernel::build, nb::arg("conf"), nb::arg("dt"))
+      .def("solve", &StackKernel::solve, nb::arg("conf"), nb::arg("dt"), nb::arg("daqp"),
+           nb::arg("dq"))
       .def_prop_ro("writes_bounds", &StackKernel::writes_bounds);
 }

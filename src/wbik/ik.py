@@ -17,7 +17,6 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-import daqp
 import numpy as np
 import pinocchio as pin
 import scipy.linalg.lapack
@@ -265,7 +264,8 @@ class IKSolver:
         self._H = np.zeros((nv, nv))
         self._H_diagonal = self._H.reshape(-1)[:: nv + 1]
         self._g = np.zeros(nv)
-        self._daqp = daqp.solve  # called directly: the box QP is the whole step
+        # daqp called directly (through the kernel where it can): the box QP is the whole step
+        self._daqp = kernel.daqp_solver(primal_tol=1e-10)
         self._no_rows, self._inequalities = np.zeros((0, nv)), np.zeros(nv, dtype=np.intc)
         self._dposv = scipy.linalg.lapack.dposv
         self._unit_weights = bool(np.all(self.sqrt_w == 1.0))
@@ -307,9 +307,8 @@ class IKSolver:
             np.subtract(self._lower_v, qv, out=self._lo)
             np.subtract(self._upper_v, qv, out=self._hi)
         if not with_rows:
-            x, _, exitflag, _ = self._daqp(self._H, self._g, self._no_rows, self._hi, self._lo,
-                                           self._inequalities, primal_tol=1e-10)
-            return x if exitflag > 0 else None
+            return self._daqp(self._H, self._g, self._no_rows, self._hi, self._lo,
+                              self._inequalities)
         # rows @ dq >= -fraction (d - d_s): no pair closes more than that share of its gap;
         # contacts: CE dq = -ce (daqp's sense 5: an equality)
         rows, lower, upper = [self._no_rows], [self._lo], [self._hi]
@@ -324,9 +323,7 @@ class IKSolver:
         lower, upper = np.concatenate(lower), np.concatenate(upper)
         sense = np.zeros(len(lower), dtype=np.intc)
         sense[len(lower) - len(current.ce):] = 5
-        x, _, exitflag, _ = self._daqp(self._H, self._g, np.vstack(rows), upper, lower, sense,
-                                       primal_tol=1e-10)
-        return x if exitflag > 0 else None
+        return self._daqp(self._H, self._g, np.vstack(rows), upper, lower, sense)
 
     def _clear(self, q) -> tuple[bool, float | None]:
         """Whether q keeps every pair at the safety distance (and the smallest distance)."""

@@ -11,6 +11,7 @@ built against another pin version, or is switched off with the environment varia
 
 from __future__ import annotations
 
+import importlib.metadata
 import importlib.util
 import os
 import warnings
@@ -47,7 +48,23 @@ def _load():
     return _kernel, ""
 
 
+def _bind_daqp(module) -> str:
+    """Let the kernel call daqp's C solver itself; '' when it does, else why not."""
+    if module is None:
+        return "no kernel"
+    import daqp
+
+    installed = importlib.metadata.version("daqp")
+    if installed != module.DAQP_VERSION:
+        return (f"daqp {installed} is installed, the kernel knows daqp {module.DAQP_VERSION}'s "
+                "C interface")
+    if not module.bind_daqp(daqp.__file__):
+        return f"daqp's C functions were not found in {daqp.__file__}"
+    return ""
+
+
 _KERNEL, _MISSING = _load()
+_DAQP_MISSING = _bind_daqp(_KERNEL)  # why the kernel does not call daqp itself ('' if it does)
 # the compiled module, or None: objects that chose the kernel when built (``active()``, kept
 # as a flag so that they stay picklable) call its functions through this
 compiled = _KERNEL
@@ -60,7 +77,9 @@ def status() -> str:
         return f"Python path: compiled kernel {_MISSING}"
     if not _switched_on():
         return "Python path: compiled kernel switched off (WBIK_KERNEL=0)"
-    return f"compiled kernel, pin {pin.__version__}"
+    if _DAQP_MISSING:
+        return f"compiled kernel, pin {pin.__version__} (daqp through Python: {_DAQP_MISSING})"
+    return f"compiled kernel, pin {pin.__version__}, daqp {_KERNEL.DAQP_VERSION}"
 
 
 def _switched_on() -> bool:
@@ -75,6 +94,34 @@ def active() -> bool:
                       KernelWarning, stacklevel=3)
         _warned = True
     return _KERNEL is not None and _switched_on()
+
+
+def compiled_daqp(primal_tol: float = 1e-6, eps_prox: float = -1e-6):
+    """daqp's QP solve with these settings (the others daqp's defaults) through the kernel,
+    which calls daqp's C function itself, or None when the kernel is off or does not know the
+    installed daqp. Called as ``daqp.solve`` is, ``solve(H, g, A, upper, lower, sense)``, it
+    returns x, or None unless daqp's exitflag > 0; a StackKernel's ``solve`` takes it too."""
+    if active() and not _DAQP_MISSING:
+        return _KERNEL.Daqp(primal_tol, eps_prox)
+    return None
+
+
+def python_daqp(primal_tol: float = 1e-6, eps_prox: float = -1e-6):
+    """The same solve through daqp's Python ``solve``: the same C function, the same numbers."""
+    import daqp
+
+    solve, settings = daqp.solve, {"primal_tol": primal_tol, "eps_prox": eps_prox}
+
+    def python_solve(H, g, A, upper, lower, sense):
+        x, _, exitflag, _ = solve(H, g, A, upper, lower, sense, **settings)
+        return x if exitflag > 0 else None
+
+    return python_solve
+
+
+def daqp_solver(primal_tol: float = 1e-6, eps_prox: float = -1e-6):
+    """daqp's solve (see compiled_daqp), through the kernel when it can, else through Python."""
+    return compiled_daqp(primal_tol, eps_prox) or python_daqp(primal_tol, eps_prox)
 
 
 def integrator(conf, limited, frames):

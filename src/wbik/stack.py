@@ -101,6 +101,10 @@ class Stack:
         self._python_dense = [d for d in self._dense if d[0].name not in self.compiled]
         self._python_diagonal = [d for d in self._diagonal if d[0].name not in self.compiled]
         self._python_bounds = self._kernel is None or not self._kernel.writes_bounds
+        # the kernel writes every task and the box, and there are no general rows: a weighted
+        # solver may build and solve a tick in one kernel call (solve_compiled)
+        self.one_call = not (self._python_bounds or self._python_dense
+                             or self._python_diagonal or self.has_rows)
 
     @property
     def priorities(self) -> list[int]:
@@ -214,6 +218,17 @@ class Stack:
                             f"{robot.nv}: build the stack on the robot it is solved with")
         robot.check_built_on([*self.tasks, *self.constraints], " (the configuration's robot)")
         self._robot = robot
+
+    def solve_compiled(self, conf: Configuration, dt: float, daqp, dq: np.ndarray) -> int:
+        """Build the QP and solve it with ``daqp`` (``kernel.compiled_daqp``) in one kernel
+        call, when ``one_call``: daqp's exitflag (> 0: the step, clipped into the box, written
+        into dq), or 0 when its solution was not finite. ``qp`` holds the tick's QP after."""
+        if conf.robot is not self._robot:
+            self.check_robot(conf.robot)
+        self._dt = dt
+        if dt != self._rate_dt:
+            self._rates(conf, dt)
+        return self._kernel.solve(conf, dt, daqp, dq)
 
     def build(self, conf: Configuration, dt: float) -> QP:
         """Evaluate all tasks and constraints at conf (already updated) into the QP."""

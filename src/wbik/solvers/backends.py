@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import kernel
 from ..errors import UnknownNameError, WbikError, clip, shorten
 from ..qp import INF
 
@@ -36,10 +37,10 @@ class DaqpBackend:
     name = "daqp"
 
     def __init__(self, eps: float = 1e-10, eps_prox: float = -1.0):
-        import daqp
-
-        self._solve = daqp.solve
-        self._settings = {"primal_tol": eps, "eps_prox": eps_prox}
+        # daqp's C solver called by the compiled kernel (None on the Python path), which a
+        # WeightedSolver hands to the kernel for a whole tick; else daqp's Python solve
+        self.compiled = kernel.compiled_daqp(eps, eps_prox)
+        self._solve = self.compiled or kernel.python_daqp(eps, eps_prox)
         self._cache = {}  # shapes -> (empty A, sense): allocated once per shape
 
     def solve(self, H, g, lb=None, ub=None, C=None, l=None, u=None, E=None, f=None):
@@ -48,8 +49,7 @@ class DaqpBackend:
             if key not in self._cache:
                 self._cache[key] = (np.zeros((0, key)), np.zeros(key, dtype=np.intc))
             A, sense = self._cache[key]
-            x, _, exitflag, _ = self._solve(H, g, A, ub, lb, sense, **self._settings)
-            return x if exitflag > 0 else None
+            return self._solve(H, g, A, ub, lb, sense)
         n = len(g)
         nb = 0 if lb is None else n
         mi = 0 if C is None else len(C)
@@ -66,8 +66,7 @@ class DaqpBackend:
         lower = [v for v in (lb, l, f) if v is not None]
         upper = upper[0] if len(upper) == 1 else np.concatenate(upper) if upper else np.zeros(0)
         lower = lower[0] if len(lower) == 1 else np.concatenate(lower) if lower else np.zeros(0)
-        x, _, exitflag, _ = self._solve(H, g, A, upper, lower, sense, **self._settings)
-        return x if exitflag > 0 else None
+        return self._solve(H, g, A, upper, lower, sense)
 
 
     def solve_stacked(self, H, g, lb, ub, mi, A, lower, upper):
@@ -79,10 +78,8 @@ class DaqpBackend:
             sense = np.zeros(n + m, dtype=np.intc)
             sense[n + mi:] = 5
             self._cache[key] = sense
-        x, _, exitflag, _ = self._solve(H, g, A, np.concatenate((ub, upper)),
-                                        np.concatenate((lb, lower)), self._cache[key],
-                                        **self._settings)
-        return x if exitflag > 0 else None
+        return self._solve(H, g, A, np.concatenate((ub, upper)), np.concatenate((lb, lower)),
+                           self._cache[key])
 
 
 class ProxsuiteBackend:

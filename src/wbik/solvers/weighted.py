@@ -47,6 +47,8 @@ class WeightedSolver:
         # x clipped into the box, False when x is not finite: the kernel's when active
         self._clip = kernel.compiled.clip if kernel.active() else _clip
         self._dt = None  # the last dt checked
+        # the kernel's daqp when the stack lets the kernel build and solve a tick in one call
+        self._one_call = getattr(self.backend, "compiled", None) if stack.one_call else None
 
     def solve(self, conf: Configuration, dt: float) -> np.ndarray:
         """The step dq (tangent space, length nv) for one tick of length dt."""
@@ -54,33 +56,40 @@ class WeightedSolver:
             check_dt(dt)
             self._dt = dt
         t0 = time.perf_counter()
-        qp = self.stack.build(conf, dt)
-        report = self.report
-        if qp.constraints is None:  # the box only: the hot path of most stacks
-            try:
-                x = self.backend.solve(qp.H, qp.g, qp.lb, qp.ub)
-            except (ValueError, RuntimeError, ArithmeticError) as exc:  # solver breakdown
-                x, status = None, f"failed: {exc}"
-            else:
-                status = "solved" if x is not None else "failed"
-            relaxed = {}
+        report, nv = self.report, self.stack.nv
+        dq = np.empty(nv)
+        relaxed, rows = {}, None
+        if self._one_call is not None:  # build, solve and clip in one kernel call
+            flag = self.stack.solve_compiled(conf, dt, self._one_call, dq)
+            ok, status = flag > 0, "failed" if flag < 0 else "failed: non-finite"
         else:
-            x, relaxed = solve_constrained(self.backend, qp.H, qp.g, qp.lb, qp.ub,
-                                           qp.constraints)
-            status = "solved" if x is not None else "failed: infeasible hard constraints"
+            qp = self.stack.build(conf, dt)
+            rows = qp.constraints
+            if rows is None:  # the box only: the hot path of most stacks
+                try:
+                    x = self.backend.solve(qp.H, qp.g, qp.lb, qp.ub)
+                except (ValueError, RuntimeError, ArithmeticError) as exc:  # solver breakdown
+                    x, status = None, f"failed: {exc}"
+                else:
+                    status = "failed"
+            else:
+                x, relaxed = solve_constrained(self.backend, qp.H, qp.g, qp.lb, qp.ub, rows)
+                status = "failed: infeasible hard constraints"
+            # Solver tolerances let x creep ~1e-6 past a bound: project onto the box.
+            ok = x is not None and self._clip(x, qp.lb, qp.ub, dq)
+            if x is not None:
+                status = "failed: non-finite"
         report.relaxed = relaxed
-        dq = np.empty(self.stack.nv)
-        # Solver tolerances let x creep ~1e-6 past a bound: project onto the box.
-        if x is not None and self._clip(x, qp.lb, qp.ub, dq):
+        if ok:
             self._dq = dq
             report.ok, report.status = True, "relaxed" if relaxed else "solved"
-            if qp.constraints is not None:
+            if rows is not None:
                 self._dq, report.step_fraction = self.stack.finish_step(conf, self._dq,
                                                                         qp.lb, qp.ub)
         else:
             self.failures += 1
-            self._dq = np.zeros(self.stack.nv)
-            report.ok, report.status = False, status if x is None else "failed: non-finite"
+            self._dq = np.zeros(nv)
+            report.ok, report.status = False, status
         report.solve_time = time.perf_counter() - t0
         return self._dq.copy()
 
