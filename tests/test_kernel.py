@@ -348,6 +348,48 @@ def test_a_weighted_tick_is_one_kernel_call_where_the_stack_allows_it(monkeypatc
     assert wbik.WeightedSolver(stack, "proxsuite")._one_call is None
 
 
+CLOSED_FORMS = [("ur5", "tool0", None), ("kinova", "j2s6s200_end_effector", None),
+                ("panda", "panda_hand", {"panda_joint7": 0.3})]
+
+
+@needs_kernel
+@pytest.mark.parametrize("name, frame, locked", CLOSED_FORMS)
+def test_the_closed_forms_branches_and_ik_results_are_the_same_on_both_paths(
+        monkeypatch, name, frame, locked):
+    """The closed form's shifts into the limits and its sort (AnalyticBranches), and the q
+    converged IK returns (IKFinish): exactly the Python path's, on wide-range joints (ur5's
+    +-2 pi), continuous joints (kinova) and a locked joint (panda), with references and
+    returned q anywhere (several turns off, outside the limits)."""
+    robot = load(name)
+    ik, finish = {}, {}
+    for compiled in (True, False):
+        ik[compiled] = on_path(monkeypatch, compiled,
+                               lambda: wbik.analytic_ik(robot, frame, locked))  # noqa: B023
+        solver = on_path(monkeypatch, compiled, lambda: wbik.IKSolver(  # noqa: B023
+            robot, [wbik.FrameTask(robot, frame)]))
+        assert (solver._compiled_finish is not None) == compiled
+        finish[compiled] = solver._finish
+    assert ik[True]._compiled is not None and ik[False]._compiled is None
+    model, data = robot.model, robot.model.createData()
+    rng = np.random.default_rng(11)
+    count = shifted = 0
+    for _ in range(200):
+        q = random_configuration(robot, rng)
+        if locked:
+            q[model.idx_qs[model.getJointId("panda_joint7")]] = 0.3
+        pin.framesForwardKinematics(model, data, q)
+        T = data.oMf[model.getFrameId(frame)]
+        ref = random_configuration(robot, rng)
+        ours, reference = ik[True].solve(T, ref).solutions, ik[False].solve(T, ref).solutions
+        assert ours.shape == reference.shape and np.array_equal(ours, reference)
+        count += len(ours)
+        far = q.copy()
+        far[robot.limited_q] += rng.uniform(-9.0, 9.0, len(robot.limited_q))
+        assert np.array_equal(finish[True](far), finish[False](far))
+        shifted += int(np.any(np.abs(finish[False](far) - far) > 1.0))
+    assert count >= 200 and shifted >= 50
+
+
 def test_switched_off_the_python_path_runs_and_says_so(monkeypatch, robots):
     robot = robots("panda")
     monkeypatch.setenv("WBIK_KERNEL", "0")

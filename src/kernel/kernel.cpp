@@ -2,7 +2,7 @@
 // StackKernel writes the rows of the compiled tasks and forms the least-squares QP of a Stack
 // and its box (wbik/stack.py gives the formulas, which this mirrors); TaskRows evaluates an
 // iterate of converged IK; Integrator steps a Configuration; the free functions serve
-// contacts, pose targets and the step's clip; Daqp calls daqp's C solver (daqp_abi.h), which
+// contacts, pose targets, the step's clip and the closed form's branches; Daqp calls daqp's C solver (daqp_abi.h), which
 // StackKernel.solve uses for a whole tick in one call.
 //
 // The kernel works on the very pinocchio::Model and Data that wbik's Python side holds (taken
@@ -28,6 +28,7 @@
 #include <dlfcn.h>
 
 #include <algorithm>
+#include <cmath>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -640,6 +641,155 @@ nb::object checked_pose(nb::handle pose, double tolerance, double largest) {
   return nb::steal(bp::incref(copy.ptr()));
 }
 
+// A closed form's solutions as configurations, as AnalyticIK._branches gives them (the same
+// operations, so the same numbers): each angle of a solution Q (a row of the chain's angles)
+// shifted by the whole turns nearest the reference's angle; when some angle is then outside
+// its limits, every angle outside shifted into them (toward the nearer limit), angles within
+// 1e-12 of a limit put on it, and the rows still outside dropped; the rows sorted (stably) by
+// squared distance to the reference's angles, each written into a copy of the reference (a
+// continuous joint as its cos and sin).
+class AnalyticBranches {
+ public:
+  // q_index: the chain's joints' first q coordinate; continuous: whether each is a full turn
+  // (cos, sin); lo, hi: their limits (+-inf when none)
+  AnalyticBranches(std::vector<Eigen::Index> q_index, std::vector<int> continuous, Values lo,
+                   Values hi)
+      : q_index_(std::move(q_index)), continuous_(std::move(continuous)),
+        lo_(lo.data(), lo.data() + lo.size()), hi_(hi.data(), hi.data() + hi.size()) {
+    const size_t n = q_index_.size();
+    if (continuous_.size() != n || lo_.size() != n || hi_.size() != n)
+      throw nb::value_error("AnalyticBranches: arrays of inconsistent sizes");
+    for (Eigen::Index i : q_index_)
+      if (i < 0) throw nb::value_error("AnalyticBranches: negative index");
+  }
+
+  // Q: solutions x chain angles (any strides); ref: the reference q. A new k x nq array.
+  nb::object operator()(nb::ndarray<const double, nb::ndim<2>, nb::device::cpu> Q, Values ref) {
+    const size_t n = q_index_.size(), rows = Q.shape(0), nq = ref.size();
+    if (rows && Q.shape(1) != n) throw nb::value_error("AnalyticBranches: Q of the wrong width");
+    for (size_t k = 0; k < n; ++k)
+      if (q_index_[k] + (continuous_[k] ? 1 : 0) >= Eigen::Index(nq))
+        throw nb::value_error("AnalyticBranches: the reference is too short");
+    constexpr double turn = 2.0 * M_PI;
+    const double *q = ref.data(), *l = lo_.data(), *h = hi_.data();
+    a_ref_.resize(n);
+    S_.resize(rows * n);
+    for (size_t k = 0; k < n; ++k) {
+      const Eigen::Index i = q_index_[k];
+      a_ref_[k] = continuous_[k] ? std::atan2(q[i + 1], q[i]) : q[i];
+    }
+    const auto angles = Q.view();
+    bool outside = false;
+    for (size_t r = 0; r < rows; ++r)
+      for (size_t k = 0; k < n; ++k) {
+        const double a = angles(r, k);
+        const double v = std::nearbyint((a_ref_[k] - a) * (1.0 / turn)) * turn + a;
+        S_[r * n + k] = v;
+        outside = outside || v < l[k] || v > h[k];
+      }
+    kept_.clear();
+    for (size_t r = 0; r < rows; ++r) {
+      bool inside = true;
+      for (size_t k = 0; k < n && outside; ++k) {
+        double &v = S_[r * n + k];
+        const double shift = turn * (std::max(std::ceil((l[k] - v) / turn), 0.0) -
+                                     std::max(std::ceil((v - h[k]) / turn), 0.0));
+        if (v < l[k] || v > h[k]) v = v + shift;
+        if (std::abs(v - l[k]) < 1e-12) v = l[k];
+        else if (std::abs(v - h[k]) < 1e-12) v = h[k];
+        inside = inside && v >= l[k] && v <= h[k];
+      }
+      if (inside) kept_.push_back(r);
+    }
+    distance_.assign(rows, 0.0);
+    for (size_t r : kept_)
+      for (size_t k = 0; k < n; ++k) {
+        const double d = S_[r * n + k] - a_ref_[k];
+        distance_[r] += d * d;
+      }
+    std::stable_sort(kept_.begin(), kept_.end(),
+                     [&](size_t a, size_t b) { return distance_[a] < distance_[b]; });
+    double *out = new double[std::max<size_t>(kept_.size() * nq, 1)];
+    nb::capsule owner(out, [](void *p) noexcept { delete[] static_cast<double *>(p); });
+    for (size_t j = 0; j < kept_.size(); ++j) {
+      double *row = out + j * nq;
+      std::copy(q, q + nq, row);
+      for (size_t k = 0; k < n; ++k) {
+        const double v = S_[kept_[j] * n + k];
+        const Eigen::Index i = q_index_[k];
+        if (continuous_[k]) row[i] = std::cos(v), row[i + 1] = std::sin(v);
+        else row[i] = v;
+      }
+    }
+    const size_t shape[2] = {kept_.size(), nq};
+    return nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<2>>(out, 2, shape, owner));
+  }
+
+ private:
+  std::vector<Eigen::Index> q_index_;
+  std::vector<int> continuous_;
+  std::vector<double> lo_, hi_;
+  std::vector<double> a_ref_, S_, distance_;  // scratch
+  std::vector<size_t> kept_;
+};
+
+// The q converged IK returns (IKSolver._finish, the same operations, so the same numbers):
+// each full-turn joint at its whole-turn representative nearest the reference (inside its
+// range: the nearest inside when the nearest overall is not), each other limited joint
+// clipped into its limits.
+class IKFinish {
+ public:
+  IKFinish(std::vector<Eigen::Index> wrap, Values wrap_lower, Values wrap_upper,
+           std::vector<Eigen::Index> box, Values box_lower, Values box_upper)
+      : wrap_(std::move(wrap)), box_(std::move(box)),
+        wrap_lower_(wrap_lower.data(), wrap_lower.data() + wrap_lower.size()),
+        wrap_upper_(wrap_upper.data(), wrap_upper.data() + wrap_upper.size()),
+        box_lower_(box_lower.data(), box_lower.data() + box_lower.size()),
+        box_upper_(box_upper.data(), box_upper.data() + box_upper.size()) {
+    if (wrap_lower_.size() != wrap_.size() || wrap_upper_.size() != wrap_.size() ||
+        box_lower_.size() != box_.size() || box_upper_.size() != box_.size())
+      throw nb::value_error("IKFinish: arrays of inconsistent sizes");
+    for (const auto *index : {&wrap_, &box_})
+      for (Eigen::Index i : *index)
+        if (i < 0) throw nb::value_error("IKFinish: negative index");
+  }
+
+  nb::object operator()(Values q, Values ref) {
+    const size_t nq = q.size();
+    if (ref.size() != nq) throw nb::value_error("IKFinish: q and ref of different sizes");
+    for (const auto *index : {&wrap_, &box_})
+      for (Eigen::Index i : *index)
+        if (i >= Eigen::Index(nq)) throw nb::value_error("IKFinish: index out of range");
+    constexpr double turn = 2.0 * M_PI;
+    double *out;
+    nb::object result = new_vector(nq, out);
+    std::copy(q.data(), q.data() + nq, out);
+    for (size_t k = 0; k < wrap_.size(); ++k) {
+      const Eigen::Index i = wrap_[k];
+      const double lo = wrap_lower_[k], hi = wrap_upper_[k], r = ref.data()[i];
+      double rest = std::fmod(out[i] - r + M_PI, turn);  // numpy's remainder: in [0, turn)
+      if (rest != 0.0) {
+        if (rest < 0.0) rest += turn;
+      } else {
+        rest = 0.0;
+      }
+      double w = r + rest - M_PI;
+      w -= turn * std::max(std::ceil((w - hi) / turn), 0.0);
+      w += turn * std::max(std::ceil((lo - w) / turn), 0.0);
+      out[i] = std::min(std::max(w, lo), hi);
+    }
+    for (size_t k = 0; k < box_.size(); ++k) {
+      const Eigen::Index i = box_[k];
+      out[i] = std::min(std::max(out[i], box_lower_[k]), box_upper_[k]);
+    }
+    return result;
+  }
+
+ private:
+  std::vector<Eigen::Index> wrap_, box_;
+  std::vector<double> wrap_lower_, wrap_upper_, box_lower_, box_upper_;
+};
+
 // out = x clipped into [lb, ub]; false (out untouched) when x holds NaN or infinity.
 bool clip(Values x, Values lb, Values ub, Buffer out) {
   const size_t n = x.size();
@@ -660,6 +810,16 @@ NB_MODULE(_kernel, m) {
   m.def("checked_pose", &checked_pose, nb::arg("pose").none(), nb::arg("tolerance"),
         nb::arg("largest"));
   m.def("clip", &clip, nb::arg("x"), nb::arg("lb"), nb::arg("ub"), nb::arg("out"));
+  nb::class_<IKFinish>(m, "IKFinish")
+      .def(nb::init<std::vector<Eigen::Index>, Values, Values, std::vector<Eigen::Index>, Values,
+                    Values>(),
+           nb::arg("wrap"), nb::arg("wrap_lower"), nb::arg("wrap_upper"), nb::arg("box"),
+           nb::arg("box_lower"), nb::arg("box_upper"))
+      .def("__call__", &IKFinish::operator(), nb::arg("q"), nb::arg("ref"));
+  nb::class_<AnalyticBranches>(m, "AnalyticBranches")
+      .def(nb::init<std::vector<Eigen::Index>, std::vector<int>, Values, Values>(),
+           nb::arg("q_index"), nb::arg("continuous"), nb::arg("lo"), nb::arg("hi"))
+      .def("__call__", &AnalyticBranches::operator(), nb::arg("Q"), nb::arg("ref"));
   m.attr("DAQP_VERSION") = DAQP_ABI_VERSION;
   m.def("bind_daqp", &bind_daqp, nb::arg("path"));
   nb::class_<Daqp>(m, "Daqp")

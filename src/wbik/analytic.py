@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from . import kernel
 from .errors import WbikError
 from .robot import Robot, as_index
 from .tasks.frame import as_pose
@@ -69,8 +70,8 @@ class AnalyticResult:
         distance to the reference."""
         if self._source is None:
             return list(self.solutions)
-        ik, ref, a_ref = self._source
-        return ik._every(self.solutions, ref, a_ref)
+        ik, ref = self._source
+        return ik._every(self.solutions, ref, ik._angles(ref))
 
 
 class AnalyticIK:
@@ -146,6 +147,9 @@ class AnalyticIK:
         self._none = np.zeros((0, model.nq))
         self._any_continuous = any(self.continuous)
         self._data = data
+        # the branches' shifts and sort in the kernel (None on the Python path)
+        self._compiled = None if not kernel.active() else kernel.compiled.AnalyticBranches(
+            self.q_index, self.continuous, self._lo.copy(), self._hi.copy())
 
     def solve(self, pose, reference: np.ndarray | None = None) -> AnalyticResult:
         """Every branch reaching ``pose`` (world; SE3, 4x4 or (position, quat_wxyz)) within
@@ -169,6 +173,17 @@ class AnalyticIK:
 
     def _branches(self, Q: np.ndarray, T: pin.SE3, ref: np.ndarray) -> AnalyticResult:
         """The solutions Q shifted into the limits and sorted (see ``solve``)."""
+        if self._compiled is not None:
+            solutions = self._compiled(Q, ref)
+        else:
+            solutions = self._python_branches(Q, ref)
+        if self.snapped and len(solutions):
+            polished = [q for q in (self._polish(q, T) for q in solutions) if q is not None]
+            solutions = np.array(polished) if polished else self._none
+        return AnalyticResult(solutions, self.snapped, (self, ref))
+
+    def _python_branches(self, Q: np.ndarray, ref: np.ndarray) -> np.ndarray:
+        """_branches' shifts and sort on the Python path (the kernel's analytic_branches)."""
         a_ref = self._angles(ref)
         # per joint the whole-turn shift nearest the reference ...
         S = a_ref - Q  # (in place: each numpy call on these small arrays costs ~0.5 us)
@@ -180,14 +195,10 @@ class AnalyticIK:
         if outside.any():  # ... else the nearest that is inside the limits, if one is
             S = self._into_limits(S, outside)
             if not len(S):
-                return AnalyticResult(self._none)
+                return self._none
         D = S - a_ref
         D *= D
-        solutions = self._qs(ref, S[D.sum(axis=1).argsort(kind="stable")])
-        if self.snapped:
-            polished = [q for q in (self._polish(q, T) for q in solutions) if q is not None]
-            solutions = np.array(polished) if polished else self._none
-        return AnalyticResult(solutions, self.snapped, (self, ref, a_ref))
+        return self._qs(ref, S[D.sum(axis=1).argsort(kind="stable")])
 
     # ---- helpers -------------------------------------------------------------------------
     def _into_limits(self, S: np.ndarray, outside: np.ndarray) -> np.ndarray:

@@ -254,6 +254,10 @@ class IKSolver:
         self._q_ref = robot.q0  # the start of the current solve: full turns wrap near it
         self._box_q, self._box_v = as_index(qi[~turn]), as_index(vi[~turn])
         self._box_lower, self._box_upper = robot.lower[~turn], robot.upper[~turn]
+        # _finish in the kernel (None on the Python path)
+        self._compiled_finish = None if not kernel.active() else kernel.compiled.IKFinish(
+            qi[turn].tolist(), self._wrap_lower, self._wrap_upper, qi[~turn].tolist(),
+            self._box_lower, self._box_upper)
         self._has_box, self._has_wrap = bool(np.sum(~turn)), bool(np.sum(turn))
         self._lo, self._hi = np.full(nv, -INF), np.full(nv, INF)
         self._q_of_v = np.zeros(nv, dtype=int)  # the q index of each bounded v index
@@ -341,6 +345,8 @@ class IKSolver:
         inside it when the nearest overall is not), and the round-off of the box steps
         (~1e-10) clipped, so q is inside the limits exactly. During the iterations neither
         matters: FK is periodic and the box QP sees q."""
+        if self._compiled_finish is not None:
+            return self._compiled_finish(q, self._q_ref)
         q = q.copy()
         if self._has_wrap:
             ref, lo, hi = self._q_ref[self._wrap_q], self._wrap_lower, self._wrap_upper
