@@ -43,7 +43,8 @@ execute_process(COMMAND "${Python_EXECUTABLE}" -c "import pinocchio; print(pinoc
 
 # NOMINSIZE: nanobind would build the module with -Os, several times slower here
 nanobind_add_module(_kernel NB_STATIC NOMINSIZE NOSTRIP src/kernel/kernel.cpp)
-target_link_libraries(_kernel PRIVATE pinocchio::pinocchio_default "${WBIK_BOOST_PYTHON}"
+target_link_libraries(_kernel PRIVATE pinocchio::pinocchio_default pinocchio::pinocchio_collision
+                      "${WBIK_BOOST_PYTHON}"
                       ${CMAKE_DL_LIBS})
 target_compile_definitions(_kernel PRIVATE WBIK_PIN_VERSION="${WBIK_PIN_VERSION}")
 # At run time Pinocchio's libraries are those of the installed pin wheel (already loaded by

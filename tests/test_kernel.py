@@ -390,6 +390,40 @@ def test_the_closed_forms_branches_and_ik_results_are_the_same_on_both_paths(
     assert count >= 200 and shifted >= 50
 
 
+@needs_kernel
+@pytest.mark.parametrize("name", ["talos", "panda"])
+def test_collision_distances_and_rows_are_the_same_on_both_paths(monkeypatch, name):
+    """The narrow phase (Coal's margin test, then its distance) and the distance rows:
+    the same pairs, distances, witness points and normals exactly, the rows to 1e-12, and
+    the step check's pair distances exactly; TALOS's own pairs, the panda against a ball, a
+    box carried by its hand and the floor (a half-space, outside the broad phase)."""
+    robot = load(name)
+    obstacles = [] if name == "talos" else [
+        wbik.Obstacle("ball", "sphere", pin.SE3(np.eye(3), np.array([0.4, 0.0, 0.5])),
+                      radius=0.15),
+        wbik.Obstacle("tool", "box", pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.1])),
+                      size=[0.05, 0.05, 0.1], frame="panda_hand"),
+        wbik.Obstacle("floor", "plane", pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.05])))]
+    scenes = {compiled: on_path(monkeypatch, compiled, lambda: wbik.CollisionScene(  # noqa: B023
+        robot, obstacles, self_collision=name == "talos", influence_distance=0.08))
+        for compiled in (True, False)}
+    assert scenes[True]._compiled is not None and scenes[False]._compiled is None
+    conf, rng, found = wbik.Configuration(robot), np.random.default_rng(4), 0
+    for _ in range(25):
+        conf.update(random_configuration(robot, rng))
+        ours, reference = scenes[True].distances(conf), scenes[False].distances(conf)
+        for key in ("pair", "d", "p_a", "p_b", "n", "approach"):
+            assert np.array_equal(getattr(ours, key), getattr(reference, key)), key
+        scale = max(1.0, np.max(np.abs(reference.rows), initial=0.0))
+        assert ours.rows.shape == reference.rows.shape
+        assert np.max(np.abs(ours.rows - reference.rows), initial=0.0) <= 1e-12 * scale
+        some = list(range(0, len(scenes[True].pairs), 7))
+        assert np.array_equal(scenes[True].pair_distances(conf, some),
+                              scenes[False].pair_distances(conf, some))
+        found += len(ours)
+    assert found >= 50
+
+
 def test_switched_off_the_python_path_runs_and_says_so(monkeypatch, robots):
     robot = robots("panda")
     monkeypatch.setenv("WBIK_KERNEL", "0")

@@ -2,7 +2,8 @@
 // StackKernel writes the rows of the compiled tasks and forms the least-squares QP of a Stack
 // and its box (wbik/stack.py gives the formulas, which this mirrors); TaskRows evaluates an
 // iterate of converged IK; Integrator steps a Configuration; the free functions serve
-// contacts, pose targets, the step's clip and the closed form's branches; Daqp calls daqp's C solver (daqp_abi.h), which
+// contacts, pose targets, the step's clip and the closed form's branches; CollisionNarrow
+// the narrow phase and distance rows of a CollisionScene; Daqp calls daqp's C solver (daqp_abi.h), which
 // StackKernel.solve uses for a whole tick in one call.
 //
 // The kernel works on the very pinocchio::Model and Data that wbik's Python side holds (taken
@@ -11,10 +12,13 @@
 #include <boost/python.hpp>
 
 #include <pinocchio/algorithm/center-of-mass.hpp>
+#include <pinocchio/algorithm/geometry.hpp>
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/jacobian.hpp>
 #include <pinocchio/algorithm/joint-configuration.hpp>
 #include <pinocchio/algorithm/kinematics.hpp>
+#include <pinocchio/collision/collision.hpp>
+#include <pinocchio/collision/distance.hpp>
 #include <pinocchio/spatial/explog.hpp>
 #include <pinocchio/spatial/skew.hpp>
 
@@ -85,13 +89,17 @@ void kinematics_pass(const Model &model, Data &data, const Eigen::MatrixBase<Vec
   }
 }
 
-// A new numpy vector of n values (owned by it), and `out` pointing at them to be filled.
-nb::object new_vector(size_t n, double *&out) {
-  out = new double[n];
-  nb::capsule owner(out, [](void *p) noexcept { delete[] static_cast<double *>(p); });
-  const size_t shape[1] = {n};
-  return nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<1>>(out, 1, shape, owner));
+// A new numpy array of this shape (owning its values), and `out` pointing at them to be filled.
+template <class T = double>
+nb::object new_array(std::initializer_list<size_t> shape, T *&out) {
+  size_t n = 1;
+  for (size_t s : shape) n *= s;
+  out = new T[std::max<size_t>(n, 1)];
+  nb::capsule owner(out, [](void *p) noexcept { delete[] static_cast<T *>(p); });
+  return nb::cast(nb::ndarray<nb::numpy, T>(out, shape.size(), shape.begin(), owner));
 }
+
+nb::object new_vector(size_t n, double *&out) { return new_array({n}, out); }
 
 // out = x clipped into [lb, ub]; false (out untouched) when x holds NaN or infinity.
 bool clip_into(const double *x, const double *lb, const double *ub, double *out, size_t n) {
@@ -709,8 +717,8 @@ class AnalyticBranches {
       }
     std::stable_sort(kept_.begin(), kept_.end(),
                      [&](size_t a, size_t b) { return distance_[a] < distance_[b]; });
-    double *out = new double[std::max<size_t>(kept_.size() * nq, 1)];
-    nb::capsule owner(out, [](void *p) noexcept { delete[] static_cast<double *>(p); });
+    double *out;
+    nb::object result = new_array({kept_.size(), nq}, out);
     for (size_t j = 0; j < kept_.size(); ++j) {
       double *row = out + j * nq;
       std::copy(q, q + nq, row);
@@ -721,8 +729,7 @@ class AnalyticBranches {
         else row[i] = v;
       }
     }
-    const size_t shape[2] = {kept_.size(), nq};
-    return nb::cast(nb::ndarray<nb::numpy, double, nb::ndim<2>>(out, 2, shape, owner));
+    return result;
   }
 
  private:
@@ -790,6 +797,102 @@ class IKFinish {
   std::vector<double> wrap_lower_, wrap_upper_, box_lower_, box_upper_;
 };
 
+// The narrow phase of a CollisionScene and its distance rows (CollisionScene.distances and
+// _assemble give the formulas): for each candidate pair of the broad phase, Coal's collision
+// test with the security margin d_i its request carries (exact: whether the pair is within
+// d_i), then Coal's distance for those; the pairs closer than `below`, with their witness
+// points p_a, p_b, the unit normal n from a to b and the distance's Jacobian row
+// n . (J_b(p_b) - J_a(p_a)), from the world joint Jacobians of the kinematics pass (data.J:
+// n . v(p) = n . v_origin + (p x n) . omega) over the columns that move each joint.
+class CollisionNarrow {
+ public:
+  // joint_a, joint_b: per pair of the geometry model, the joint carrying each geometry
+  CollisionNarrow(nb::object model, nb::object geometry, nb::object geometry_data,
+                  std::vector<Eigen::Index> joint_a, std::vector<Eigen::Index> joint_b)
+      : objects_{model, geometry, geometry_data}, model_(wrapped<Model>(model, "a pin.Model")),
+        geometry_(wrapped<pinocchio::GeometryModel>(geometry, "a pin.GeometryModel")),
+        gdata_(wrapped<pinocchio::GeometryData>(geometry_data, "a pin.GeometryData")),
+        joint_a_(std::move(joint_a)), joint_b_(std::move(joint_b)), columns_(model_.njoints) {
+    if (joint_a_.size() != geometry_.collisionPairs.size() || joint_b_.size() != joint_a_.size())
+      throw nb::value_error("CollisionNarrow: one joint per side of every pair");
+    for (const auto *joints : {&joint_a_, &joint_b_})
+      for (Eigen::Index j : *joints)
+        if (j < 0 || j >= Eigen::Index(model_.njoints))
+          throw nb::value_error("CollisionNarrow: joint index out of range");
+    for (pinocchio::JointIndex j = 1; j < pinocchio::JointIndex(model_.njoints); ++j) {
+      for (pinocchio::JointIndex k : model_.supports[j])
+        for (int i = 0; i < model_.nvs[k]; ++i) columns_[j].push_back(model_.idx_vs[k] + i);
+      std::sort(columns_[j].begin(), columns_[j].end());
+    }
+  }
+
+  // (pair, d, p_a, p_b, n, rows) of the candidates closer than `below`, at `data`'s kinematics
+  // (geometry placements already updated): new arrays of K, K, K x 3 (three), K x nv.
+  nb::tuple operator()(nb::handle data_obj, std::vector<Eigen::Index> candidates, double below) {
+    const Data &data = wrapped<Data>(data_obj, "a pin.Data");
+    found_.clear();
+    for (Eigen::Index k : candidates) {
+      if (k < 0 || k >= Eigen::Index(geometry_.collisionPairs.size()))
+        throw nb::value_error("CollisionNarrow: pair index out of range");
+      const auto pair = pinocchio::PairIndex(k);
+      if (!pinocchio::computeCollision(geometry_, gdata_, pair)) continue;
+      if (pinocchio::computeDistance(geometry_, gdata_, pair).min_distance < below)
+        found_.push_back(pair);
+    }
+    const size_t K = found_.size(), nv = size_t(model_.nv);
+    Eigen::Index *pair_out;
+    double *d, *pa, *pb, *n, *rows;
+    nb::object pairs = new_array<Eigen::Index>({K}, pair_out), ds = new_array({K}, d),
+               pas = new_array({K, 3}, pa), pbs = new_array({K, 3}, pb),
+               ns = new_array({K, 3}, n), row_array = new_array({K, nv}, rows);
+    std::fill(rows, rows + K * nv, 0.0);
+    for (size_t i = 0; i < K; ++i) {
+      const coal::DistanceResult &r = gdata_.distanceResults[found_[i]];
+      pair_out[i] = Eigen::Index(found_[i]);
+      d[i] = r.min_distance;
+      Eigen::Map<Eigen::Vector3d>(pa + 3 * i) = r.nearest_points[0];
+      Eigen::Map<Eigen::Vector3d>(pb + 3 * i) = r.nearest_points[1];
+      Eigen::Map<Eigen::Vector3d>(n + 3 * i) = r.normal;
+      add_row(rows + i * nv, data, joint_b_[found_[i]], r.nearest_points[1], r.normal, 1.0);
+      add_row(rows + i * nv, data, joint_a_[found_[i]], r.nearest_points[0], r.normal, -1.0);
+    }
+    return nb::make_tuple(pairs, ds, pas, pbs, ns, row_array);
+  }
+
+  // The signed distance of each pair (indices of the geometry model's pairs), whatever it is,
+  // at `data`'s kinematics: the geometry placements updated first. A new array.
+  nb::object pair_distances(nb::handle data_obj, std::vector<Eigen::Index> pairs) {
+    const Data &data = wrapped<Data>(data_obj, "a pin.Data");
+    pinocchio::updateGeometryPlacements(model_, data, geometry_, gdata_);
+    double *out;
+    nb::object result = new_vector(pairs.size(), out);
+    for (size_t i = 0; i < pairs.size(); ++i) {
+      if (pairs[i] < 0 || pairs[i] >= Eigen::Index(geometry_.collisionPairs.size()))
+        throw nb::value_error("CollisionNarrow: pair index out of range");
+      out[i] = pinocchio::computeDistance(geometry_, gdata_, pinocchio::PairIndex(pairs[i]))
+                   .min_distance;
+    }
+    return result;
+  }
+
+ private:
+  // row += sign n . v(p) over the columns that move `joint` (the universe: none)
+  void add_row(double *row, const Data &data, Eigen::Index joint, const Eigen::Vector3d &p,
+               const Eigen::Vector3d &n, double sign) const {
+    Eigen::Matrix<double, 6, 1> w;
+    w << n, p.cross(n);
+    for (Eigen::Index c : columns_[joint]) row[c] += sign * w.dot(data.J.col(c));
+  }
+
+  nb::object objects_[3];  // model, geometry, geometry data: kept alive
+  const Model &model_;
+  const pinocchio::GeometryModel &geometry_;
+  pinocchio::GeometryData &gdata_;
+  std::vector<Eigen::Index> joint_a_, joint_b_;
+  std::vector<std::vector<Eigen::Index>> columns_;  // per joint: the velocity columns moving it
+  std::vector<pinocchio::PairIndex> found_;         // scratch
+};
+
 // out = x clipped into [lb, ub]; false (out untouched) when x holds NaN or infinity.
 bool clip(Values x, Values lb, Values ub, Buffer out) {
   const size_t n = x.size();
@@ -810,6 +913,15 @@ NB_MODULE(_kernel, m) {
   m.def("checked_pose", &checked_pose, nb::arg("pose").none(), nb::arg("tolerance"),
         nb::arg("largest"));
   m.def("clip", &clip, nb::arg("x"), nb::arg("lb"), nb::arg("ub"), nb::arg("out"));
+  nb::class_<CollisionNarrow>(m, "CollisionNarrow")
+      .def(nb::init<nb::object, nb::object, nb::object, std::vector<Eigen::Index>,
+                    std::vector<Eigen::Index>>(),
+           nb::arg("model"), nb::arg("geometry"), nb::arg("geometry_data"), nb::arg("joint_a"),
+           nb::arg("joint_b"))
+      .def("__call__", &CollisionNarrow::operator(), nb::arg("data"), nb::arg("candidates"),
+           nb::arg("below"))
+      .def("pair_distances", &CollisionNarrow::pair_distances, nb::arg("data"),
+           nb::arg("pairs"));
   nb::class_<IKFinish>(m, "IKFinish")
       .def(nb::init<std::vector<Eigen::Index>, Values, Values, std::vector<Eigen::Index>, Values,
                     Values>(),

@@ -166,10 +166,11 @@ class AnalyticIK:
     def _raw(self, target: np.ndarray) -> np.ndarray | None:
         """eaik's exact solutions (angles in (-pi, pi]), None if there is none."""
         sol = self._eaik.calculate_IK(target)
-        Q, ls = sol.Q, sol.is_LS
-        if ls.any():
-            Q = Q[~ls]
-        return Q if len(Q) else None
+        ls = sol.is_LS  # (count_nonzero: a tenth of ls.any()'s cost on these short arrays)
+        least_squares = np.count_nonzero(ls)
+        if least_squares == len(ls):  # (most of a 7-joint sweep's locked values)
+            return None
+        return sol.Q.compress(~ls, axis=0) if least_squares else sol.Q
 
     def _branches(self, Q: np.ndarray, T: pin.SE3, ref: np.ndarray) -> AnalyticResult:
         """The solutions Q shifted into the limits and sorted (see ``solve``)."""
@@ -183,7 +184,7 @@ class AnalyticIK:
         return AnalyticResult(solutions, self.snapped, (self, ref))
 
     def _python_branches(self, Q: np.ndarray, ref: np.ndarray) -> np.ndarray:
-        """_branches' shifts and sort on the Python path (the kernel's analytic_branches)."""
+        """_branches' shifts and sort on the Python path (the kernel's AnalyticBranches)."""
         a_ref = self._angles(ref)
         # per joint the whole-turn shift nearest the reference ...
         S = a_ref - Q  # (in place: each numpy call on these small arrays costs ~0.5 us)

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from .. import kernel
 from ..configuration import Configuration
 from ..errors import UnknownNameError, WbikError
 from ..robot import Robot
@@ -146,6 +147,10 @@ class CollisionScene:
                 support[j, i:i + n] = 1.0
                 k = self.model.parents[k]
         self._support = support
+        # the narrow phase and the rows in the kernel (None on the Python path)
+        self._compiled = None if not kernel.active() else kernel.compiled.CollisionNarrow(
+            self.model, geometry, self.geometry_data, self._joint_a.tolist(),
+            self._joint_b.tolist())
         self._cache_key = None
         self.last: Distances | None = None
 
@@ -191,19 +196,25 @@ class CollisionScene:
         self._broad.collide(callback)
         # Coal's collision test with the security margin d_i says exactly which candidates
         # are within d_i (tested), at about a third of a distance's cost for the far ones
-        collide = pin.computeCollision
-        near = [k for k in (*callback.pair_indexes, *self._unbounded)
-                if collide(geometry, gdata, k)]
-        self.last = self._narrow(conf, near, self.influence_distance)
+        candidates = (*callback.pair_indexes, *self._unbounded)
+        if self._compiled is not None:
+            self.last = self._with_approach(*self._compiled(data, candidates,
+                                                            self.influence_distance))
+        else:
+            collide = pin.computeCollision
+            near = [k for k in candidates if collide(geometry, gdata, k)]
+            self.last = self._narrow(conf, near, self.influence_distance)
         self._cache_key = key
         return self.last
 
     def pair_distances(self, conf: Configuration, pairs) -> np.ndarray:
         """The signed distances of the given pairs (indices into ``pairs``) at conf
         (updated), whatever they are; no broad phase, no rows, no cache."""
+        self._cache_key = None  # the placements no longer match the cached configuration
+        if self._compiled is not None:
+            return self._compiled.pair_distances(conf.data, list(pairs))
         geometry, gdata, distance = self.geometry, self.geometry_data, pin.computeDistance
         pin.updateGeometryPlacements(self.model, conf.data, geometry, gdata)
-        self._cache_key = None  # the placements no longer match the cached configuration
         return np.array([distance(geometry, gdata, int(k)).min_distance for k in pairs])
 
     def _narrow(self, conf, candidates, below) -> Distances:
@@ -236,7 +247,11 @@ class CollisionScene:
         M = both @ data.J
         rows = M[:K] * self._support[self._joint_b[pair]] \
             - M[K:] * self._support[self._joint_a[pair]]
-        approach = np.zeros(K)
+        return self._with_approach(pair, d, pa, pb, n, rows)
+
+    def _with_approach(self, pair, d, pa, pb, n, rows) -> Distances:
+        """The Distances, with the rate at which moving obstacles close their pairs."""
+        approach = np.zeros(len(pair))
         for i, k in enumerate(pair) if self._obstacle_of else ():
             obstacle = self._obstacle_of.get(self.pairs[k][1])
             if obstacle is not None and obstacle.feedforward is not None:

@@ -77,7 +77,7 @@ class WeightedSolver:
                 status = "failed: infeasible hard constraints"
             # Solver tolerances let x creep ~1e-6 past a bound: project onto the box.
             ok = x is not None and self._clip(x, qp.lb, qp.ub, dq)
-            if x is not None:
+            if x is not None:  # (read when not ok: the clip found NaN or infinity)
                 status = "failed: non-finite"
         report.relaxed = relaxed
         if ok:
