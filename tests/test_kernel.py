@@ -156,6 +156,32 @@ def test_converged_ik_solves_alike_on_both_paths(monkeypatch, robots):
 
 
 @needs_kernel
+@pytest.mark.parametrize("name, weights", [("panda", (1.0, 1.0)), ("talos", (4.0, 0.25))])
+def test_converged_ik_steps_are_the_same_on_both_paths(monkeypatch, name, weights):
+    """A step inside the joint box (H, g, the box around q, daqp) in one kernel call: the
+    Python path's step to 1e-12, unit weights or not, at iterates on and off the limits."""
+    robot = load(name)
+    frame = ROBOTS[name][0]
+    task = wbik.FrameTask(robot, frame, *weights)
+    solver = on_path(monkeypatch, True, lambda: wbik.IKSolver(robot, [task]))
+    assert solver._compiled_step is not None
+    rng, current, limited = np.random.default_rng(8), solver._buffers[0], 0
+    for _ in range(20):
+        q_goal = random_configuration(robot, rng)
+        task.set_target(wbik.Configuration(robot, q_goal).frame_pose(task.frame_id))
+        q = random_configuration(robot, rng)
+        current.evaluate(solver.conf, q)
+        mu = float(rng.uniform(1e-6, 1e-1))
+        ours = solver._step(q, current, mu)
+        compiled, solver._compiled_step = solver._compiled_step, None
+        reference = solver._step(q, current, mu)
+        solver._compiled_step = compiled
+        assert np.max(np.abs(ours - reference)) <= 1e-12 * max(1.0, np.max(np.abs(reference)))
+        limited += int(np.any(np.isclose(ours, solver._hi) | np.isclose(ours, solver._lo)))
+    assert limited >= 3
+
+
+@needs_kernel
 @pytest.mark.parametrize("name, frame, kind", [("talos", "left_sole_link", "surface"),
                                                ("solo12", "FL_FOOT", "point")])
 def test_contact_rows_and_the_step_end_check_are_the_same_on_both_paths(monkeypatch, name,

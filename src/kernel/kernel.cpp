@@ -740,6 +740,71 @@ class AnalyticBranches {
   std::vector<size_t> kept_;
 };
 
+// One damped Gauss-Newton step of converged IK inside the joint box (IKSolver._step without
+// collision rows or contacts, the same formulas): x minimising 1/2 x'(A'A + mu I)x + (A'b)'x
+// subject to lower - q[q_of_v] <= x <= upper - q[q_of_v] (per velocity coordinate; +-INF
+// where unbounded), A = sqrt(W) J, solved by daqp; None unless daqp's exitflag > 0.
+class IKStep {
+ public:
+  IKStep(Values sqrt_w, std::vector<Eigen::Index> q_of_v, Values lower, Values upper,
+         double primal_tol, double eps_prox)
+      : sqrt_w_(Eigen::Map<const Eigen::VectorXd>(sqrt_w.data(), sqrt_w.size())),
+        unit_(sqrt_w_.size() == 0 || (sqrt_w_.array() == 1.0).all()), q_of_v_(std::move(q_of_v)),
+        lower_(Eigen::Map<const Eigen::VectorXd>(lower.data(), lower.size())),
+        upper_(Eigen::Map<const Eigen::VectorXd>(upper.data(), upper.size())),
+        daqp_(primal_tol, eps_prox), sense_(q_of_v_.size(), 0) {
+    const size_t nv = q_of_v_.size();
+    if (lower.size() != nv || upper.size() != nv)
+      throw nb::value_error("IKStep: bounds of inconsistent sizes");
+    for (Eigen::Index i : q_of_v_)
+      if (i < 0) throw nb::value_error("IKStep: negative index");
+    H_.resize(Eigen::Index(nv), Eigen::Index(nv));
+    g_.resize(Eigen::Index(nv));
+    lo_.resize(Eigen::Index(nv));
+    hi_.resize(Eigen::Index(nv));
+  }
+
+  nb::object operator()(Values J, Values b, double mu, Values q) {
+    const Eigen::Index nv = Eigen::Index(q_of_v_.size()), m = Eigen::Index(sqrt_w_.size());
+    if (J.ndim() != 2 || J.shape(0) != size_t(m) || J.shape(1) != size_t(nv) ||
+        b.size() != size_t(m))
+      throw nb::value_error("IKStep: J or b of the wrong shape");
+    for (Eigen::Index i : q_of_v_)
+      if (i >= Eigen::Index(q.size())) throw nb::value_error("IKStep: q too short");
+    const Eigen::Map<const RowMatrix> Jm(J.data(), m, nv);
+    const Eigen::Map<const Eigen::VectorXd> bv(b.data(), m);
+    if (unit_) {
+      H_.noalias() = Jm.transpose() * Jm;
+    } else {
+      A_.noalias() = sqrt_w_.asDiagonal() * Jm;
+      H_.noalias() = A_.transpose() * A_;
+    }
+    H_.diagonal().array() += mu;
+    g_.noalias() = (unit_ ? Jm : A_).transpose() * bv;
+    for (Eigen::Index v = 0; v < nv; ++v) {
+      const double qv = q.data()[q_of_v_[size_t(v)]];
+      lo_[v] = lower_[v] - qv;
+      hi_[v] = upper_[v] - qv;
+    }
+    double *x;
+    nb::object out = new_vector(size_t(nv), x);
+    const int n = int(nv);
+    const int flag = daqp_.solve(H_.data(), g_.data(), nullptr, hi_.data(), lo_.data(),
+                                 sense_.data(), n, n, n, x);
+    return flag > 0 ? out : nb::none();
+  }
+
+ private:
+  Eigen::VectorXd sqrt_w_;
+  bool unit_;
+  std::vector<Eigen::Index> q_of_v_;
+  Eigen::VectorXd lower_, upper_;
+  Daqp daqp_;
+  std::vector<int> sense_;
+  RowMatrix A_, H_;  // (H symmetric: its row-major layout is daqp's)
+  Eigen::VectorXd g_, lo_, hi_;
+};
+
 // The q converged IK returns (IKSolver._finish, the same operations, so the same numbers):
 // each full-turn joint at its whole-turn representative nearest the reference (inside its
 // range: the nearest inside when the nearest overall is not), each other limited joint
@@ -922,6 +987,12 @@ NB_MODULE(_kernel, m) {
            nb::arg("below"))
       .def("pair_distances", &CollisionNarrow::pair_distances, nb::arg("data"),
            nb::arg("pairs"));
+  nb::class_<IKStep>(m, "IKStep")
+      .def(nb::init<Values, std::vector<Eigen::Index>, Values, Values, double, double>(),
+           nb::arg("sqrt_w"), nb::arg("q_of_v"), nb::arg("lower"), nb::arg("upper"),
+           nb::arg("primal_tol"), nb::arg("eps_prox"))
+      .def("__call__", &IKStep::operator(), nb::arg("J"), nb::arg("b"), nb::arg("mu"),
+           nb::arg("q"));
   nb::class_<IKFinish>(m, "IKFinish")
       .def(nb::init<std::vector<Eigen::Index>, Values, Values, std::vector<Eigen::Index>, Values,
                     Values>(),

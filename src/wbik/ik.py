@@ -165,6 +165,7 @@ class _Residual:
 # solution, and restarts mostly crawl the same way (kinova: 5x fewer targets need over 150
 # iterations). On a limit, so near the goal, it is a local minimum: no patience.
 MU_START, MU_MIN, MU_MAX = 1e-2, 1e-9, 1e3
+STEP_TOLERANCE = 1e-10  # daqp's primal tolerance on a step's box and rows
 MU_DECREASE, MU_INCREASE = 1 / 3, 4.0
 RESIDUAL_DAMPING = 1e-2
 STALL_STEPS, STALL_RATIO = 5, 0.2
@@ -269,7 +270,11 @@ class IKSolver:
         self._H_diagonal = self._H.reshape(-1)[:: nv + 1]
         self._g = np.zeros(nv)
         # daqp called directly (through the kernel where it can): the box QP is the whole step
-        self._daqp = kernel.daqp_solver(primal_tol=1e-10)
+        self._daqp = kernel.daqp_solver(primal_tol=STEP_TOLERANCE)
+        # the box-only step (H, g, the box and daqp) in one kernel call, where it can
+        self._compiled_step = None if not kernel.calls_daqp() else kernel.compiled.IKStep(
+            self.sqrt_w, self._q_of_v.tolist(), self._lower_v, self._upper_v, STEP_TOLERANCE,
+            kernel.DAQP_EPS_PROX)
         self._no_rows, self._inequalities = np.zeros((0, nv)), np.zeros(nv, dtype=np.intc)
         self._dposv = scipy.linalg.lapack.dposv
         self._unit_weights = bool(np.all(self.sqrt_w == 1.0))
@@ -292,14 +297,16 @@ class IKSolver:
         QP (daqp) every time: on arms with tight limits most steps meet a bound (57 % on the
         panda, 73 % on talos's arm), so trying Cholesky first would cost more than it saves.
         """
+        D = current.distances  # the collision pairs in range, with a scene
+        with_rows = (D is not None and len(D) > 0) or bool(self.contacts)
+        if self._compiled_step is not None and self._has_box and not with_rows:
+            return self._compiled_step(current.J, current.b, mu, q)
         A = current.J
         if not self._unit_weights:
             A = np.multiply(self._sqrt_w_col, A, out=self._A)
         np.dot(A.T, A, out=self._H)  # np.dot: half the call cost of np.matmul here
         self._H_diagonal += mu
         np.dot(A.T, current.b, out=self._g)
-        D = current.distances  # the collision pairs in range, with a scene
-        with_rows = (D is not None and len(D) > 0) or bool(self.contacts)
         if not self._has_box and not with_rows:
             _, x, info = self._dposv(self._H, self._g)  # H and g are copied, not overwritten
             return np.negative(x, out=x) if info == 0 else None

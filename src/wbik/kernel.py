@@ -96,17 +96,24 @@ def active() -> bool:
     return _KERNEL is not None and _switched_on()
 
 
-def compiled_daqp(primal_tol: float = 1e-6, eps_prox: float = -1e-6):
+# daqp's own defaults (daqp 0.11.0's constants.h)
+DAQP_PRIMAL_TOL, DAQP_EPS_PROX = 1e-6, -1e-6
+
+
+def compiled_daqp(primal_tol: float = DAQP_PRIMAL_TOL, eps_prox: float = DAQP_EPS_PROX):
     """daqp's QP solve with these settings (the others daqp's defaults) through the kernel,
     which calls daqp's C function itself, or None when the kernel is off or does not know the
     installed daqp. Called as ``daqp.solve`` is, ``solve(H, g, A, upper, lower, sense)``, it
     returns x, or None unless daqp's exitflag > 0; a StackKernel's ``solve`` takes it too."""
-    if active() and not _DAQP_MISSING:
-        return _KERNEL.Daqp(primal_tol, eps_prox)
-    return None
+    return _KERNEL.Daqp(primal_tol, eps_prox) if calls_daqp() else None
 
 
-def python_daqp(primal_tol: float = 1e-6, eps_prox: float = -1e-6):
+def calls_daqp() -> bool:
+    """Whether objects built now may let the kernel call daqp's C solver itself."""
+    return active() and not _DAQP_MISSING
+
+
+def python_daqp(primal_tol: float = DAQP_PRIMAL_TOL, eps_prox: float = DAQP_EPS_PROX):
     """The same solve through daqp's Python ``solve``: the same C function, the same numbers."""
     import daqp
 
@@ -119,7 +126,7 @@ def python_daqp(primal_tol: float = 1e-6, eps_prox: float = -1e-6):
     return python_solve
 
 
-def daqp_solver(primal_tol: float = 1e-6, eps_prox: float = -1e-6):
+def daqp_solver(primal_tol: float = DAQP_PRIMAL_TOL, eps_prox: float = DAQP_EPS_PROX):
     """daqp's solve (see compiled_daqp), through the kernel when it can, else through Python."""
     return compiled_daqp(primal_tol, eps_prox) or python_daqp(primal_tol, eps_prox)
 
