@@ -2,11 +2,19 @@
 
 from __future__ import annotations
 
+import signal
+
 import numpy as np
 import pinocchio as pin
 import pytest
 
 import wbik
+
+# A suite started in the background by a shell without job control (`pytest &` in a script)
+# inherits SIGINT ignored, and so would every process it starts; the tests of Ctrl-C need it
+# delivered. (A handler, unlike "ignored", is reset to the default in a child at exec.)
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(scope="session")
