@@ -341,6 +341,12 @@ def test_another_daqp_is_called_through_python_and_said_so(monkeypatch):
     H, g, A, upper, lower, sense = random_qp(np.random.default_rng(3), 6, 0, 0)
     assert kernel.daqp_solver()(H, g, A, upper, lower, sense) is not None
 
+    def unregistered(name):
+        raise kernel.importlib.metadata.PackageNotFoundError(name)
+
+    monkeypatch.setattr(kernel.importlib.metadata, "version", unregistered)
+    assert "daqp of unknown version is installed" in kernel._bind_daqp(kernel._KERNEL)
+
 
 @needs_kernel
 def test_a_weighted_tick_is_one_kernel_call_where_the_stack_allows_it(monkeypatch, robots):

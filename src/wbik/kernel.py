@@ -54,7 +54,10 @@ def _bind_daqp(module) -> str:
         return "no kernel"
     import daqp
 
-    installed = importlib.metadata.version("daqp")
+    try:
+        installed = importlib.metadata.version("daqp")
+    except importlib.metadata.PackageNotFoundError:  # (daqp importable, but unregistered)
+        installed = "of unknown version"
     if installed != module.DAQP_VERSION:
         return (f"daqp {installed} is installed, the kernel knows daqp {module.DAQP_VERSION}'s "
                 "C interface")
