@@ -75,6 +75,17 @@ void check_frames(const Model &model, const std::vector<Eigen::Index> &frames) {
       throw nb::value_error("frame index out of range");
 }
 
+// The velocity coordinates that move `joint` (those of the joints from the root to it),
+// increasing; none for the universe.
+std::vector<Eigen::Index> joint_columns(const Model &model, pinocchio::JointIndex joint) {
+  std::vector<Eigen::Index> columns;
+  if (joint == 0) return columns;
+  for (pinocchio::JointIndex j : model.supports[joint])
+    for (int i = 0; i < model.nvs[j]; ++i) columns.push_back(model.idx_vs[j] + i);
+  std::sort(columns.begin(), columns.end());
+  return columns;
+}
+
 // The kinematics pass of Configuration.update_kinematics: all joint Jacobians (with the
 // forward kinematics), then the placements of `frames`, or of every frame when empty.
 template <class Vector>
@@ -241,9 +252,7 @@ class TaskRows {
     if (k.kind == Kind::Pose || k.kind == Kind::Position || k.kind == Kind::Orientation) {
       if (frame < 0 || frame >= Eigen::Index(model_->nframes))
         throw nb::value_error("frame index out of range");
-      for (pinocchio::JointIndex j : model_->supports[model_->frames[frame].parentJoint])
-        for (int i = 0; i < model_->nvs[j]; ++i) k.support.push_back(model_->idx_vs[j] + i);
-      std::sort(k.support.begin(), k.support.end());
+      k.support = joint_columns(*model_, model_->frames[frame].parentJoint);
       k.M.resize(dim, Eigen::Index(k.support.size()));
       k.MtM.resize(Eigen::Index(k.support.size()), Eigen::Index(k.support.size()));
     }
@@ -884,11 +893,8 @@ class CollisionNarrow {
       for (Eigen::Index j : *joints)
         if (j < 0 || j >= Eigen::Index(model_.njoints))
           throw nb::value_error("CollisionNarrow: joint index out of range");
-    for (pinocchio::JointIndex j = 1; j < pinocchio::JointIndex(model_.njoints); ++j) {
-      for (pinocchio::JointIndex k : model_.supports[j])
-        for (int i = 0; i < model_.nvs[k]; ++i) columns_[j].push_back(model_.idx_vs[k] + i);
-      std::sort(columns_[j].begin(), columns_[j].end());
-    }
+    for (pinocchio::JointIndex j = 1; j < pinocchio::JointIndex(model_.njoints); ++j)
+      columns_[j] = joint_columns(model_, j);
   }
 
   // (pair, d, p_a, p_b, n, rows) of the candidates closer than `below`, at `data`'s kinematics
@@ -897,9 +903,7 @@ class CollisionNarrow {
     const Data &data = wrapped<Data>(data_obj, "a pin.Data");
     found_.clear();
     for (Eigen::Index k : candidates) {
-      if (k < 0 || k >= Eigen::Index(geometry_.collisionPairs.size()))
-        throw nb::value_error("CollisionNarrow: pair index out of range");
-      const auto pair = pinocchio::PairIndex(k);
+      const pinocchio::PairIndex pair = checked_pair(k);
       if (!pinocchio::computeCollision(geometry_, gdata_, pair)) continue;
       if (pinocchio::computeDistance(geometry_, gdata_, pair).min_distance < below)
         found_.push_back(pair);
@@ -931,16 +935,18 @@ class CollisionNarrow {
     pinocchio::updateGeometryPlacements(model_, data, geometry_, gdata_);
     double *out;
     nb::object result = new_vector(pairs.size(), out);
-    for (size_t i = 0; i < pairs.size(); ++i) {
-      if (pairs[i] < 0 || pairs[i] >= Eigen::Index(geometry_.collisionPairs.size()))
-        throw nb::value_error("CollisionNarrow: pair index out of range");
-      out[i] = pinocchio::computeDistance(geometry_, gdata_, pinocchio::PairIndex(pairs[i]))
-                   .min_distance;
-    }
+    for (size_t i = 0; i < pairs.size(); ++i)
+      out[i] = pinocchio::computeDistance(geometry_, gdata_, checked_pair(pairs[i])).min_distance;
     return result;
   }
 
  private:
+  pinocchio::PairIndex checked_pair(Eigen::Index k) const {
+    if (k < 0 || k >= Eigen::Index(geometry_.collisionPairs.size()))
+      throw nb::value_error("CollisionNarrow: pair index out of range");
+    return pinocchio::PairIndex(k);
+  }
+
   // row += sign n . v(p) over the columns that move `joint` (the universe: none)
   void add_row(double *row, const Data &data, Eigen::Index joint, const Eigen::Vector3d &p,
                const Eigen::Vector3d &n, double sign) const {

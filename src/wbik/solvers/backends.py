@@ -39,8 +39,8 @@ class DaqpBackend:
     def __init__(self, eps: float = 1e-10, eps_prox: float = -1.0):
         # daqp's C solver called by the compiled kernel (None on the Python path), which a
         # WeightedSolver hands to the kernel for a whole tick; else daqp's Python solve
-        self.compiled = kernel.compiled_daqp(eps, eps_prox)
-        self._solve = self.compiled or kernel.python_daqp(eps, eps_prox)
+        self._solve = kernel.daqp_solver(eps, eps_prox)
+        self.compiled = self._solve if kernel.calls_daqp() else None
         self._cache = {}  # shapes -> (empty A, sense): allocated once per shape
 
     def solve(self, H, g, lb=None, ub=None, C=None, l=None, u=None, E=None, f=None):
