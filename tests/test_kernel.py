@@ -139,6 +139,32 @@ def test_converged_ik_evaluates_the_same_rows_on_both_paths(monkeypatch, name):
 
 
 @needs_kernel
+@pytest.mark.parametrize("name", sorted(ROBOTS))
+def test_a_frame_tasks_errors_are_the_same_on_both_paths(monkeypatch, name):
+    """FrameTask.errors (IK's convergence test, the run summary's errors) at random
+    configurations and targets, against the Python path's numbers."""
+    robot, frame = load(name), ROBOTS[name][0]
+    tasks = {compiled: on_path(monkeypatch, compiled,
+                               lambda: wbik.FrameTask(robot, frame))  # noqa: B023
+             for compiled in (True, False)}
+    assert tasks[True]._compiled and not tasks[False]._compiled
+    conf, rng = wbik.Configuration(robot), np.random.default_rng(4)
+    for _ in range(20):
+        target = pin.SE3(pin.exp3(rng.normal(size=3)), rng.normal(size=3))
+        conf.update(random_configuration(robot, rng))
+        errors = {}
+        for compiled, task in tasks.items():
+            task.set_target(target)
+            errors[compiled] = task.errors(conf)
+        assert errors[True].keys() == errors[False].keys()
+        for key, value in errors[False].items():
+            assert value > 0 and abs(errors[True][key] - value) <= 1e-12 * max(1.0, value)
+    task = tasks[True]
+    task.set_target(conf.frame_pose(task.frame_id))  # at its target: errors 0 to round-off
+    assert max(task.errors(conf).values()) < 1e-12
+
+
+@needs_kernel
 def test_converged_ik_solves_alike_on_both_paths(monkeypatch, robots):
     """The same targets and seeds (numerical path): the same solutions."""
     robot = robots("panda")

@@ -641,6 +641,18 @@ double step_end_error(nb::handle model_obj, nb::handle data_obj, Values q, Value
   return worst;
 }
 
+// A frame's errors to its target (FrameTask.errors): |log6(T*^-1 T)|, |p - p*| and the angle
+// of R*^T R, from data's frame placement (updated by the caller's kinematics pass).
+nb::tuple frame_errors(nb::handle data_obj, Eigen::Index frame, nb::handle target_obj) {
+  const Data &data = wrapped<Data>(data_obj, "a pin.Data");
+  const auto &target = wrapped<pinocchio::SE3>(target_obj, "an SE3 target");
+  if (frame < 0 || frame >= Eigen::Index(data.oMf.size()))
+    throw nb::value_error("frame_errors: frame index out of range");
+  const pinocchio::SE3 error = target.actInv(data.oMf[size_t(frame)]);
+  const Eigen::Matrix<double, 6, 1> v = pinocchio::log6(error).toVector();
+  return nb::make_tuple(v.norm(), error.translation().norm(), v.tail<3>().norm());
+}
+
 // A copy of `pose` when it is a pin.SE3 whose rotation is orthonormal with determinant +1 to
 // `tolerance` and whose translation is at most `largest` long (what wbik.tasks.frame.as_pose
 // accepts as is); None otherwise (not an SE3, not rigid, NaN), for as_pose to say what is wrong.
@@ -981,6 +993,7 @@ NB_MODULE(_kernel, m) {
         nb::arg("pose").none(), nb::arg("surface"), nb::arg("jlog_identity"), nb::arg("J"));
   m.def("step_end_error", &step_end_error, nb::arg("model"), nb::arg("data"), nb::arg("q"),
         nb::arg("dq"), nb::arg("frames"), nb::arg("poses"), nb::arg("surface"));
+  m.def("frame_errors", &frame_errors, nb::arg("data"), nb::arg("frame"), nb::arg("target"));
   m.def("checked_pose", &checked_pose, nb::arg("pose").none(), nb::arg("tolerance"),
         nb::arg("largest"));
   m.def("clip", &clip, nb::arg("x"), nb::arg("lb"), nb::arg("ub"), nb::arg("out"));

@@ -343,6 +343,7 @@ class AnalyticSweep:
         self.values = np.linspace(lo, hi, values + 2)[1:-1]  # inside the range
         self._solvers = [AnalyticIK(robot, frame, {joint: v}, reference) for v in self.values]
         self.family = self._solvers[0].family
+        self._spacing = (hi - lo) / (values + 1)
         self._orders = [_spread_order(self.values, k) for k in range(len(self.values))]
 
     def solve(self, pose, reference: np.ndarray | None = None) -> AnalyticResult:
@@ -350,7 +351,9 @@ class AnalyticSweep:
         T = pose if isinstance(pose, pin.SE3) else as_pose(pose)
         ref = first.reference if reference is None else np.asarray(reference, dtype=float)
         target = first.target(T)  # (the same chain root for every locked value)
-        nearest = int(np.argmin(np.abs(self.values - ref[self.q_index])))
+        # the value nearest the reference's (the values are evenly spaced)
+        nearest = min(max(round((ref[self.q_index] - self.values[0]) / self._spacing), 0),
+                      len(self.values) - 1)
         for k in self._orders[nearest]:
             solver = self._solvers[k]
             Q = solver._raw(target)  # most values fail here, cheaply

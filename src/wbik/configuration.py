@@ -56,7 +56,9 @@ class Configuration:
         if q.shape != (self.model.nq,):
             raise WbikError(f"q has {q.size} values, robot {self.robot.name!r} has nq = "
                             f"{self.model.nq}")
-        if not np.isfinite(q).all():  # (the method: half the cost of np.all)
+        # q.dot(q) is finite for every finite q but ones beyond 1e154 (a few ns; isfinite's
+        # array test, in the few-us range, only then)
+        if not math.isfinite(q.dot(q)) and not np.isfinite(q).all():
             raise WbikError("q contains NaN or infinite values")
         return q
 

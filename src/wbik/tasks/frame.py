@@ -135,6 +135,11 @@ class FrameTask(Task):
         translation is R*^T (p - p*), of the same norm, and log6's angular part is log3 of
         its rotation."""
         self.check_configuration(conf)
+        if self._compiled and kernel.compiled is not None:  # (the same three norms)
+            error, position, orientation = kernel.compiled.frame_errors(
+                conf.data, self.frame_id, self.target)
+            return {"error": error, "position_error": position,
+                    "orientation_error": orientation}
         error = self.target.actInv(conf.frame_pose(self.frame_id))
         v, p = pin.log6(error).vector, error.translation
         w = v[3:]
