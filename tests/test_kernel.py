@@ -482,6 +482,39 @@ def test_collision_distances_and_rows_are_the_same_on_both_paths(monkeypatch, na
     assert found >= 50
 
 
+@needs_kernel
+@pytest.mark.parametrize("name", ["talos", "panda"])
+def test_pairs_left_out_by_coherence_are_the_ones_out_of_range(monkeypatch, name):
+    """Along a smooth path (small steps, as ticks are), the kernel leaves out candidates
+    whose last distance, less how far their geometries moved since, is still out of range:
+    it must find exactly the Python path's pairs, distances and witness points at every
+    step (the Python path tests every candidate with Coal), and leave some out."""
+    robot = load(name)
+    model, conf, rng = robot.model, wbik.Configuration(robot), np.random.default_rng(7)
+    q_from = random_configuration(robot, rng)
+    conf.update(q_from)
+    hand = "panda_hand" if name == "panda" else "gripper_left_base_link"
+    above_hand = conf.frame_pose(robot.frame_id(hand)).translation + [0, 0, 0.2]
+    obstacles = [] if name == "talos" else [
+        wbik.Obstacle("ball", "sphere", pin.SE3(np.eye(3), above_hand), radius=0.1),
+        wbik.Obstacle("floor", "plane", pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.02])))]
+    scenes = {compiled: on_path(monkeypatch, compiled, lambda: wbik.CollisionScene(  # noqa: B023
+        robot, obstacles, self_collision=name == "talos", influence_distance=0.08))
+        for compiled in (True, False)}
+    skipped = found = 0
+    for _ in range(3):
+        q_to = pin.integrate(model, q_from, 0.6 * rng.uniform(-1, 1, model.nv))
+        for s in np.linspace(0.0, 1.0, 40):
+            conf.update(pin.interpolate(model, q_from, q_to, s))
+            ours, reference = scenes[True].distances(conf), scenes[False].distances(conf)
+            for key in ("pair", "d", "p_a", "p_b", "n"):
+                assert np.array_equal(getattr(ours, key), getattr(reference, key)), key
+            skipped += scenes[True]._compiled.skipped
+            found += len(ours)
+        q_from = q_to
+    assert found >= 30 and skipped >= 100, (found, skipped)
+
+
 def test_switched_off_the_python_path_runs_and_says_so(monkeypatch, robots):
     robot = robots("panda")
     monkeypatch.setenv("WBIK_KERNEL", "0")

@@ -893,9 +893,13 @@ class IKFinish {
 class CollisionNarrow {
  public:
   // joint_a, joint_b: per pair of the geometry model, the joint carrying each geometry
+  // coherent: leave out the candidates proven out of range (see operator()); false: Coal's
+  // margin test and distance for every candidate, as the Python path
   CollisionNarrow(nb::object model, nb::object geometry, nb::object geometry_data,
-                  std::vector<Eigen::Index> joint_a, std::vector<Eigen::Index> joint_b)
-      : objects_{model, geometry, geometry_data}, model_(wrapped<Model>(model, "a pin.Model")),
+                  std::vector<Eigen::Index> joint_a, std::vector<Eigen::Index> joint_b,
+                  bool coherent)
+      : coherent_(coherent), objects_{model, geometry, geometry_data},
+        model_(wrapped<Model>(model, "a pin.Model")),
         geometry_(wrapped<pinocchio::GeometryModel>(geometry, "a pin.GeometryModel")),
         gdata_(wrapped<pinocchio::GeometryData>(geometry_data, "a pin.GeometryData")),
         joint_a_(std::move(joint_a)), joint_b_(std::move(joint_b)), columns_(model_.njoints) {
@@ -907,18 +911,62 @@ class CollisionNarrow {
           throw nb::value_error("CollisionNarrow: joint index out of range");
     for (pinocchio::JointIndex j = 1; j < pinocchio::JointIndex(model_.njoints); ++j)
       columns_[j] = joint_columns(model_, j);
+    // per geometry: how far its points reach from its frame's origin (its local AABB's
+    // farthest corner; infinite for a half-space)
+    for (const pinocchio::GeometryObject &object : geometry_.geometryObjects) {
+      object.geometry->computeLocalAABB();
+      const coal::AABB &box = object.geometry->aabb_local;
+      const Eigen::Vector3d reach = box.min_.cwiseAbs().cwiseMax(box.max_.cwiseAbs());
+      reach_.push_back(reach.allFinite() ? reach.norm() : INFINITY);
+    }
+    const size_t pairs = geometry_.collisionPairs.size();
+    floor_.assign(pairs, -INFINITY);
+    placed_.resize(pairs);
   }
 
   // (pair, d, p_a, p_b, n, rows) of the candidates closer than `below`, at `data`'s kinematics
   // (geometry placements already updated): new arrays of K, K, K x 3 (three), K x nv.
+  //
+  // Temporal coherence: a pair's distance changes by no more than its two geometries' points
+  // move, and a point at r from its geometry's origin moves by at most |t - t0| + r |R - R0|
+  // (|R - R0|: the Frobenius norm bounds the spectral one). A candidate whose last computed
+  // distance, less that bound, is still at or above `below` is out of range without a Coal
+  // call. Otherwise Coal's distance decides; for a pair found out of range its GJK warm start
+  // is put back as it was, so the pairs in range get the very numbers of the Python path
+  // (which tests the others with Coal's margin test, leaving that warm start alone).
   nb::tuple operator()(nb::handle data_obj, std::vector<Eigen::Index> candidates, double below) {
     const Data &data = wrapped<Data>(data_obj, "a pin.Data");
     found_.clear();
+    skipped_ = 0;
     for (Eigen::Index k : candidates) {
       const pinocchio::PairIndex pair = checked_pair(k);
-      if (!pinocchio::computeCollision(geometry_, gdata_, pair)) continue;
-      if (pinocchio::computeDistance(geometry_, gdata_, pair).min_distance < below)
+      const pinocchio::CollisionPair &ids = geometry_.collisionPairs[pair];
+      const pinocchio::SE3 &Ma = gdata_.oMg[ids.first], &Mb = gdata_.oMg[ids.second];
+      Placed &last = placed_[pair];
+      if (!coherent_) {  // the Python path's calls: Coal's margin test, then its distance
+        if (pinocchio::computeCollision(geometry_, gdata_, pair) &&
+            pinocchio::computeDistance(geometry_, gdata_, pair).min_distance < below)
+          found_.push_back(pair);
+        continue;
+      }
+      if (floor_[pair] >= below &&
+          floor_[pair] - moved(Ma, last.a, reach_[ids.first]) -
+                  moved(Mb, last.b, reach_[ids.second]) >= below) {
+        ++skipped_;
+        continue;
+      }
+      const coal::DistanceRequest &request = gdata_.distanceRequests[pair];
+      const coal::Vec3s guess = request.cached_gjk_guess;
+      const coal::support_func_guess_t support_guess = request.cached_support_func_guess;
+      const double d = pinocchio::computeDistance(geometry_, gdata_, pair).min_distance;
+      if (d < below) {
         found_.push_back(pair);
+      } else {
+        request.cached_gjk_guess = guess;
+        request.cached_support_func_guess = support_guess;
+      }
+      floor_[pair] = d - COHERENCE_SLACK;
+      last = {Ma, Mb};
     }
     const size_t K = found_.size(), nv = size_t(model_.nv);
     Eigen::Index *pair_out;
@@ -939,6 +987,8 @@ class CollisionNarrow {
     }
     return nb::make_tuple(pairs, ds, pas, pbs, ns, row_array);
   }
+
+  size_t skipped() const { return skipped_; }
 
   // The signed distance of each pair (indices of the geometry model's pairs), whatever it is,
   // at `data`'s kinematics: the geometry placements updated first. A new array.
@@ -967,6 +1017,22 @@ class CollisionNarrow {
     for (Eigen::Index c : columns_[joint]) row[c] += sign * w.dot(data.J.col(c));
   }
 
+  // how far any point of a geometry reaching `reach` from its origin moved from M0 to M (a
+  // half-space, of infinite reach: 0 when it stayed exactly in place, else infinity)
+  static double moved(const pinocchio::SE3 &M, const pinocchio::SE3 &M0, double reach) {
+    if (std::isinf(reach)) return M.isEqual(M0) ? 0.0 : INFINITY;
+    return (M.translation() - M0.translation()).norm() +
+           reach * (M.rotation() - M0.rotation()).norm();
+  }
+
+  struct Placed {  // a pair's geometry placements when its distance was last computed
+    pinocchio::SE3 a = pinocchio::SE3::Identity(), b = pinocchio::SE3::Identity();
+  };
+  // m: a computed distance may be this much above the true one (GJK's tolerance, 1e-6 by
+  // default, with room)
+  static constexpr double COHERENCE_SLACK = 1e-5;
+
+  bool coherent_;
   nb::object objects_[3];  // model, geometry, geometry data: kept alive
   const Model &model_;
   const pinocchio::GeometryModel &geometry_;
@@ -974,6 +1040,10 @@ class CollisionNarrow {
   std::vector<Eigen::Index> joint_a_, joint_b_;
   std::vector<std::vector<Eigen::Index>> columns_;  // per joint: the velocity columns moving it
   std::vector<pinocchio::PairIndex> found_;         // scratch
+  std::vector<double> reach_;   // per geometry (m)
+  std::vector<double> floor_;   // per pair: a lower bound of its distance at placed_ (m)
+  std::vector<Placed> placed_;  // per pair
+  size_t skipped_ = 0;          // candidates of the last call left out by coherence
 };
 
 // out = x clipped into [lb, ub]; false (out untouched) when x holds NaN or infinity.
@@ -999,13 +1069,14 @@ NB_MODULE(_kernel, m) {
   m.def("clip", &clip, nb::arg("x"), nb::arg("lb"), nb::arg("ub"), nb::arg("out"));
   nb::class_<CollisionNarrow>(m, "CollisionNarrow")
       .def(nb::init<nb::object, nb::object, nb::object, std::vector<Eigen::Index>,
-                    std::vector<Eigen::Index>>(),
+                    std::vector<Eigen::Index>, bool>(),
            nb::arg("model"), nb::arg("geometry"), nb::arg("geometry_data"), nb::arg("joint_a"),
-           nb::arg("joint_b"))
+           nb::arg("joint_b"), nb::arg("coherent") = true)
       .def("__call__", &CollisionNarrow::operator(), nb::arg("data"), nb::arg("candidates"),
            nb::arg("below"))
       .def("pair_distances", &CollisionNarrow::pair_distances, nb::arg("data"),
-           nb::arg("pairs"));
+           nb::arg("pairs"))
+      .def_prop_ro("skipped", &CollisionNarrow::skipped);
   nb::class_<IKStep>(m, "IKStep")
       .def(nb::init<Values, std::vector<Eigen::Index>, Values, Values, double, double>(),
            nb::arg("sqrt_w"), nb::arg("q_of_v"), nb::arg("lower"), nb::arg("upper"),
