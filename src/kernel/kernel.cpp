@@ -940,15 +940,15 @@ class CollisionNarrow {
     skipped_ = 0;
     for (Eigen::Index k : candidates) {
       const pinocchio::PairIndex pair = checked_pair(k);
-      const pinocchio::CollisionPair &ids = geometry_.collisionPairs[pair];
-      const pinocchio::SE3 &Ma = gdata_.oMg[ids.first], &Mb = gdata_.oMg[ids.second];
-      Placed &last = placed_[pair];
       if (!coherent_) {  // the Python path's calls: Coal's margin test, then its distance
         if (pinocchio::computeCollision(geometry_, gdata_, pair) &&
             pinocchio::computeDistance(geometry_, gdata_, pair).min_distance < below)
           found_.push_back(pair);
         continue;
       }
+      const pinocchio::CollisionPair &ids = geometry_.collisionPairs[pair];
+      const pinocchio::SE3 &Ma = gdata_.oMg[ids.first], &Mb = gdata_.oMg[ids.second];
+      Placed &last = placed_[pair];
       if (floor_[pair] >= below &&
           floor_[pair] - moved(Ma, last.a, reach_[ids.first]) -
                   moved(Mb, last.b, reach_[ids.second]) >= below) {
