@@ -9,6 +9,8 @@ ratio wbik / peer of the medians (per round and pooled) is what to read on a noi
     .venv/bin/python scripts/bench_tick.py --scenarios talos --rounds 5 --backend proxsuite
     .venv/bin/python scripts/bench_tick.py --no-placo            # when PlaCo's venv is absent
     .venv/bin/python scripts/bench_tick.py --collisions          # collision scenarios vs Pink
+    .venv/bin/python scripts/bench_tick.py --collisions --every-candidate --no-pink
+        # ... and the kernel without temporal coherence (Coal on every candidate)
 
     .venv/bin/python scripts/bench_tick.py talos talos_contacts  # hard contacts vs weighted feet
     .venv/bin/python scripts/bench_tick.py --python-path         # compiled kernel vs Python path
@@ -179,7 +181,9 @@ def line(label: str, f: dict) -> str:
 class WbikCollisionTick:
     """A collision scenario in wbik; collisions=False: the same stack without the rows."""
 
-    def __init__(self, scenario_name: str, backend: str = "daqp", collisions: bool = True):
+    def __init__(self, scenario_name: str, backend: str = "daqp", collisions: bool = True,
+                 coherent: bool = True):
+        """coherent=False: the kernel's narrow phase runs Coal on every candidate."""
         import collision_scenarios as cs
 
         self.cs = cs
@@ -197,6 +201,11 @@ class WbikCollisionTick:
         self.scene = wbik.CollisionScene(robot, obstacles, self_collision=sc.self_collision,
                                          safety_distance=cs.SAFETY_DISTANCE,
                                          influence_distance=cs.INFLUENCE_DISTANCE)
+        scene = self.scene
+        if not coherent and scene._compiled is not None:  # (the scene's own narrow phase)
+            scene._compiled = wbik.kernel.compiled.CollisionNarrow(
+                scene.model, scene.geometry, scene.geometry_data, scene._joint_a.tolist(),
+                scene._joint_b.tolist(), coherent=False)
         self.hands = [(wbik.FrameTask(robot, h.frame, h.position_weight, h.orientation_weight,
                                       gain=h.gain), h) for h in sc.hands]
         tasks = [t for t, _ in self.hands]
@@ -348,6 +357,8 @@ def run_collisions(args) -> None:
         if args.python_path:  # the same on wbik's Python path (compiled kernel off)
             with kernel_switch(False):
                 benches["wbik+coll-python"] = WbikCollisionTick(name, backend)
+        if args.every_candidate:  # the kernel without temporal coherence
+            benches["wbik+coll-every"] = WbikCollisionTick(name, backend, coherent=False)
         scene = benches["wbik+coll"].scene
         pairs = scene.pair_names
         n_self = sum(not n.split("/")[1].startswith("obstacle:") for n in pairs)
@@ -398,6 +409,8 @@ def run_collisions(args) -> None:
         ratio("wbik+coll", "wbik-nocoll")
         if args.python_path:
             ratio("wbik+coll", "wbik+coll-python")
+        if args.every_candidate:
+            ratio("wbik+coll", "wbik+coll-every")
         for key in benches:
             if key.startswith("pink") and key != "pink-nocoll":
                 ratio("wbik+coll", key)
@@ -555,6 +568,9 @@ def main() -> None:
     parser.add_argument("--python-path", action="store_true",
                         help="also time wbik on its Python path (compiled kernel off) and the "
                         "ratio of the compiled path to it")
+    parser.add_argument("--every-candidate", action="store_true",
+                        help="with --collisions: also time the compiled kernel without its "
+                        "temporal coherence (Coal on every broad-phase candidate)")
     add_placo_options(parser)
     args = parser.parse_args()
     args.ticks_given = args.ticks is not None
