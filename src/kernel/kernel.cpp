@@ -884,9 +884,9 @@ class IKFinish {
 };
 
 // The narrow phase of a CollisionScene and its distance rows (CollisionScene.distances and
-// _assemble give the formulas): for each candidate pair of the broad phase, Coal's collision
-// test with the security margin d_i its request carries (exact: whether the pair is within
-// d_i), then Coal's distance for those; the pairs closer than `below`, with their witness
+// _assemble give the formulas): for each candidate pair of the broad phase that temporal
+// coherence does not prove out of range (see operator()), Coal's distance; the pairs closer
+// than `below`, with their witness
 // points p_a, p_b, the unit normal n from a to b and the distance's Jacobian row
 // n . (J_b(p_b) - J_a(p_a)), from the world joint Jacobians of the kinematics pass (data.J:
 // n . v(p) = n . v_origin + (p x n) . omega) over the columns that move each joint.

@@ -194,13 +194,13 @@ class CollisionScene:
         self._broad.update(False)
         callback = pin.CollisionCallBackCollect(geometry, gdata, False)
         self._broad.collide(callback)
-        # Coal's collision test with the security margin d_i says exactly which candidates
-        # are within d_i (tested), at about a third of a distance's cost for the far ones
         candidates = (*callback.pair_indexes, *self._unbounded)
-        if self._compiled is not None:
+        if self._compiled is not None:  # (with temporal coherence: docs/kernel.md)
             self.last = self._with_approach(*self._compiled(data, candidates,
                                                             self.influence_distance))
         else:
+            # Coal's collision test with the security margin d_i says exactly which
+            # candidates are within d_i (tested), at about a third of a distance's cost
             collide = pin.computeCollision
             near = [k for k in candidates if collide(geometry, gdata, k)]
             self.last = self._narrow(conf, near, self.influence_distance)
