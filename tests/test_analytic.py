@@ -204,3 +204,22 @@ def test_cli_all_prints_every_solution():
     res = wbik_cli("ik", "ur5", "--frame", "tool0", "--position", "3", "0", "0",
                    "--quat-wxyz", "1", "0", "0", "0", "--all")
     assert res.returncode == 3 and res.stdout.startswith("0 solutions")
+
+
+def test_the_sweep_spreads_its_tries_over_the_range():
+    """After the value nearest the reference, each try is the value farthest from those
+    tried: every value once, the far end of the range second."""
+    from wbik.analytic import _spread_order
+
+    values = np.linspace(-2.0, 2.0, 16)
+    for first in (0, 5, 15):
+        order = _spread_order(values, first)
+        assert order[0] == first and sorted(order) == list(range(16))
+        assert order[1] == (15 if values[first] < 0 else 0)
+        taken = [first, order[1]]
+        for k in order[2:5]:  # each the farthest from all taken before it
+            gaps = np.min(np.abs(values[:, None] - values[taken][None, :]), axis=1)
+            assert gaps[k] == gaps.max()
+            taken.append(k)
+    sweep = seeder(wbik.load_robot("panda"), "panda_hand")
+    assert [o[0] for o in sweep._orders] == list(range(len(sweep.values)))
