@@ -163,6 +163,102 @@ class Daqp {
     return flag > 0 ? out : nb::none();
   }
 
+  // x minimising 1/2 x'Hx + g'x under lb <= x <= ub, l <= C x <= u and E x = f with the
+  // equality rows eliminated (wbik/solvers/nullspace.py gives the formulas, which this
+  // mirrors), as a new array; None when the elimination does not apply or the reduced QP
+  // fails. C may have no rows.
+  nb::object reduced(Values H, Values g, Values lb, Values ub, Values C, Values l, Values u,
+                     Values E, Values f, double rank_tolerance) {
+    const Eigen::Index n = g.size(), m = E.ndim() == 2 ? E.shape(0) : 0;
+    const Eigen::Index mc = C.ndim() == 2 ? C.shape(0) : 0;
+    if (H.size() != size_t(n * n) || E.ndim() != 2 || (m && E.shape(1) != size_t(n)) ||
+        C.ndim() != 2 || (mc && C.shape(1) != size_t(n)) || lb.size() != size_t(n) ||
+        ub.size() != size_t(n) || l.size() != size_t(mc) || u.size() != size_t(mc) ||
+        f.size() != size_t(m))
+      throw nb::value_error("daqp reduced: arrays of inconsistent shapes");
+    Eigen::Map<const RowMatrix> Hm(H.data(), n, n), Em(E.data(), m, n), Cm(C.data(), mc, n);
+    const double *lbv = lb.data(), *ubv = ub.data(), *lv = l.data(), *uv = u.data();
+    S_.clear();
+    F_.clear();
+    for (Eigen::Index j = 0; j < n; ++j) ((Em.col(j).array() != 0.0).any() ? S_ : F_).push_back(j);
+    const Eigen::Index s = S_.size(), nf = F_.size(), k = s - m;
+    if (k <= 0) return nb::none();
+    // P E_S^T = [L_1; L_2] U, Gaussian elimination with partial pivoting in place (as
+    // LAPACK's getrf); the pivots reorder S, the basic coordinates first
+    lu_ = Em(Eigen::all, S_).transpose();
+    for (Eigen::Index j = 0; j < m; ++j) {
+      Eigen::Index pivot;
+      lu_.col(j).tail(s - j).cwiseAbs().maxCoeff(&pivot);
+      if (pivot > 0) {
+        lu_.row(j).swap(lu_.row(j + pivot));
+        std::swap(S_[j], S_[j + pivot]);
+      }
+      if (lu_(j, j) == 0.0) return nb::none();
+      lu_.col(j).tail(s - j - 1) /= lu_(j, j);
+      lu_.bottomRightCorner(s - j - 1, m - j - 1).noalias() -=
+          lu_.col(j).tail(s - j - 1) * lu_.row(j).tail(m - j - 1);
+    }
+    const auto diagonal = lu_.diagonal().cwiseAbs();
+    if (!(diagonal.minCoeff() > rank_tolerance * diagonal.maxCoeff())) return nb::none();
+    const auto L1T = lu_.topRows(m).triangularView<Eigen::UnitLower>().transpose();
+    Eigen::VectorXd x0 = lu_.topRows(m).triangularView<Eigen::Upper>().transpose().solve(
+        Eigen::Map<const Eigen::VectorXd>(f.data(), m));
+    L1T.solveInPlace(x0);
+    Z_.resize(s, k);  // x_S = [x_0; 0] + Z x_N
+    Z_.topRows(m) = -lu_.bottomRows(k).transpose();
+    L1T.solveInPlace(Z_.topRows(m));
+    Z_.bottomRows(k).setIdentity();
+    const Eigen::MatrixXd &Z = Z_;
+    const Eigen::MatrixXd H_SS = Hm(S_, S_), H_FS = Hm(F_, S_), C_S = Cm(Eigen::all, S_);
+    const Eigen::Index nr = nf + k, rows = m + mc;
+    Hr_.resize(nr, nr);
+    Hr_.topLeftCorner(nf, nf) = Hm(F_, F_);
+    Hr_.topRightCorner(nf, k) = H_FS.lazyProduct(Z);
+    Hr_.bottomLeftCorner(k, nf) = Hr_.topRightCorner(nf, k).transpose();
+    Hr_.bottomRightCorner(k, k) = Z.transpose().lazyProduct(H_SS.lazyProduct(Z));
+    Eigen::VectorXd gr(nr), gS(s);
+    for (Eigen::Index i = 0; i < s; ++i) gS[i] = g.data()[S_[i]];
+    for (Eigen::Index i = 0; i < nf; ++i) gr[i] = g.data()[F_[i]];
+    gr.head(nf) += H_FS.leftCols(m).lazyProduct(x0);
+    gS += H_SS.leftCols(m).lazyProduct(x0);
+    gr.tail(k) = Z.transpose().lazyProduct(gS);
+    A_.setZero(rows, nr);
+    A_.block(0, nf, m, k) = Z.topRows(m);
+    A_.block(m, 0, mc, nf) = Cm(Eigen::all, F_);
+    A_.block(m, nf, mc, k) = C_S.lazyProduct(Z);
+    const Eigen::VectorXd Cx0 = C_S.leftCols(m).lazyProduct(x0);
+    upper_.resize(nr + rows);
+    lower_.resize(nr + rows);
+    for (Eigen::Index i = 0; i < nf; ++i) {
+      upper_[i] = ubv[F_[i]];
+      lower_[i] = lbv[F_[i]];
+    }
+    for (Eigen::Index i = 0; i < k; ++i) {
+      upper_[nf + i] = ubv[S_[m + i]];
+      lower_[nf + i] = lbv[S_[m + i]];
+    }
+    for (Eigen::Index i = 0; i < m; ++i) {
+      upper_[nr + i] = ubv[S_[i]] - x0[i];
+      lower_[nr + i] = lbv[S_[i]] - x0[i];
+    }
+    for (Eigen::Index i = 0; i < mc; ++i) {
+      upper_[nr + m + i] = uv[i] - Cx0[i];
+      lower_[nr + m + i] = lv[i] - Cx0[i];
+    }
+    sense_.assign(nr + rows, 0);
+    z_.resize(nr);
+    if (solve(Hr_.data(), gr.data(), rows ? A_.data() : nullptr, upper_.data(), lower_.data(),
+              sense_.data(), int(nr), int(nr + rows), int(nr), z_.data()) <= 0)
+      return nb::none();
+    double *x;
+    nb::object out = new_vector(n, x);
+    for (Eigen::Index i = 0; i < nf; ++i) x[F_[i]] = z_[i];
+    for (Eigen::Index i = 0; i < k; ++i) x[S_[m + i]] = z_[nf + i];
+    x0.noalias() += Z.topRows(m).lazyProduct(z_.tail(k));
+    for (Eigen::Index i = 0; i < m; ++i) x[S_[i]] = x0[i];
+    return out;
+  }
+
   // daqp's exitflag (> 0: solved, x written).
   int solve(const double *H, const double *g, const double *A, const double *upper,
             const double *lower, const int *sense, int n, int m, int ms, double *x) {
@@ -180,6 +276,12 @@ class Daqp {
  private:
   DAQPSettings settings_;
   std::vector<double> lam_;  // the multipliers (unused)
+  // reduced's work: the involved and free coordinates, the LU, the reduced problem
+  std::vector<Eigen::Index> S_, F_;
+  Eigen::MatrixXd lu_, Z_;
+  RowMatrix Hr_, A_;
+  Eigen::VectorXd upper_, lower_, z_;
+  std::vector<int> sense_;
 };
 
 enum class Kind { Python, Pose, Position, Orientation, Com };
@@ -1098,7 +1200,10 @@ NB_MODULE(_kernel, m) {
   nb::class_<Daqp>(m, "Daqp")
       .def(nb::init<double, double>(), nb::arg("primal_tol"), nb::arg("eps_prox"))
       .def("__call__", &Daqp::operator(), nb::arg("H"), nb::arg("g"), nb::arg("A"),
-           nb::arg("upper"), nb::arg("lower"), nb::arg("sense"));
+           nb::arg("upper"), nb::arg("lower"), nb::arg("sense"))
+      .def("reduced", &Daqp::reduced, nb::arg("H"), nb::arg("g"), nb::arg("lb"), nb::arg("ub"),
+           nb::arg("C"), nb::arg("l"), nb::arg("u"), nb::arg("E"), nb::arg("f"),
+           nb::arg("rank_tolerance"));
   nb::class_<Integrator>(m, "Integrator")
       .def(nb::init<nb::object, nb::object, std::vector<Eigen::Index>, Values, Values,
                     std::vector<Eigen::Index>>(),

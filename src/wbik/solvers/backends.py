@@ -16,6 +16,7 @@ import numpy as np
 from .. import kernel
 from ..errors import UnknownNameError, WbikError, clip, shorten
 from ..qp import INF
+from .nullspace import RANK_TOLERANCE, reduced_solve
 
 
 class QPFailure(RuntimeError):
@@ -25,8 +26,10 @@ class QPFailure(RuntimeError):
 
 
 class DaqpBackend:
-    """daqp's dual active-set method; the box is passed as simple bounds, equalities as rows
-    of sense 5.
+    """daqp's dual active-set method; the box is passed as simple bounds. Equality rows are
+    eliminated through a basis of their null space first (``solvers.nullspace``: the same
+    minimiser, a far cheaper solve); where that does not apply (dependent rows), they are
+    passed as rows of sense 5.
 
     eps_prox < 0 lets daqp regularise a Hessian only if it must; eps_prox > 0 forces its
     proximal-point iterations, which converge to the exact solution of an ill-conditioned
@@ -43,6 +46,18 @@ class DaqpBackend:
         self.compiled = self._solve if kernel.calls_daqp() else None
         self._cache = {}  # shapes -> (empty A, sense): allocated once per shape
 
+    def _reduced(self, H, g, lb, ub, C, l, u, E, f):
+        """x with the equality rows eliminated (None: solve the QP as stated)."""
+        if C is None:
+            key = ("no rows", len(g))
+            if key not in self._cache:
+                self._cache[key] = (np.zeros((0, len(g))), np.zeros(0))
+            C, l = self._cache[key]
+            u = l
+        if self.compiled is not None:
+            return self.compiled.reduced(H, g, lb, ub, C, l, u, E, f, RANK_TOLERANCE)
+        return reduced_solve(self._solve, H, g, lb, ub, C, l, u, E, f)
+
     def solve(self, H, g, lb=None, ub=None, C=None, l=None, u=None, E=None, f=None):
         if C is None and E is None and lb is not None:  # the per-tick case: a box only
             key = len(g)
@@ -50,6 +65,10 @@ class DaqpBackend:
                 self._cache[key] = (np.zeros((0, key)), np.zeros(key, dtype=np.intc))
             A, sense = self._cache[key]
             return self._solve(H, g, A, ub, lb, sense)
+        if E is not None and len(E) and lb is not None:
+            x = self._reduced(H, g, lb, ub, C, l, u, E, f)
+            if x is not None:
+                return x
         n = len(g)
         nb = 0 if lb is None else n
         mi = 0 if C is None else len(C)
@@ -73,6 +92,10 @@ class DaqpBackend:
         """The same with the rows given as one block: ``lower <= A x <= upper``, its first
         ``mi`` rows inequalities, the others equalities (lower = upper)."""
         n, m = len(g), len(A)
+        if m > mi:
+            x = self._reduced(H, g, lb, ub, A[:mi], lower[:mi], upper[:mi], A[mi:], lower[mi:])
+            if x is not None:
+                return x
         key = ("stacked", n, mi, m)
         if key not in self._cache:
             sense = np.zeros(n + m, dtype=np.intc)
