@@ -27,9 +27,9 @@ class QPFailure(RuntimeError):
 
 class DaqpBackend:
     """daqp's dual active-set method; the box is passed as simple bounds. Equality rows are
-    eliminated through a basis of their null space first (``solvers.nullspace``: the same
-    minimiser, a far cheaper solve); where that does not apply (dependent rows), they are
-    passed as rows of sense 5.
+    eliminated first (``solvers.nullspace``: as many coordinates as rows written in terms of
+    the others; the same minimiser, a cheaper solve); where that does not apply (dependent
+    rows), they are passed as rows of sense 5.
 
     eps_prox < 0 lets daqp regularise a Hessian only if it must; eps_prox > 0 forces its
     proximal-point iterations, which converge to the exact solution of an ill-conditioned
