@@ -4,7 +4,8 @@
 // iterate of converged IK; Integrator steps a Configuration; the free functions serve
 // contacts, pose targets, the step's clip and the closed form's branches; CollisionNarrow
 // the narrow phase and distance rows of a CollisionScene; Daqp calls daqp's C solver (daqp_abi.h), which
-// StackKernel.solve uses for a whole tick in one call.
+// StackKernel.solve uses for a whole tick in one call, and solves QPs with equality rows
+// eliminated first (Daqp.reduced).
 //
 // The kernel works on the very pinocchio::Model and Data that wbik's Python side holds (taken
 // from Pinocchio's boost.python objects, never copied or rebuilt).
