@@ -247,6 +247,36 @@ def test_contact_rows_and_the_step_end_check_are_the_same_on_both_paths(monkeypa
             assert np.max(np.abs(np.asarray(x) - ref)) <= 1e-12 * max(1.0, np.max(np.abs(ref)))
 
 
+@needs_kernel
+def test_contact_and_polygon_rows_are_the_same_on_both_paths(monkeypatch):
+    """TALOS's soles as contacts and their support polygon, along small steps: each tick's
+    contact rows (with the drift term once a prediction is held, and after a step-end
+    correction) and polygon rows, compiled and Python."""
+    robot = wbik.load_robot("talos")
+    rng = np.random.default_rng(5)
+    made = {}
+    for compiled in (True, False):
+        monkeypatch.setenv("WBIK_KERNEL", "1" if compiled else "0")
+        contacts = [wbik.Contact(robot, f) for f in ("left_sole_link", "right_sole_link")]
+        made[compiled] = contacts, wbik.SupportPolygon(contacts)
+        assert made[compiled][1]._compiled == compiled == contacts[0]._compiled
+    conf = wbik.Configuration(robot)
+    q = conf.q.copy()
+    for tick in range(4):
+        rows = {}
+        for compiled, (contacts, polygon) in made.items():
+            if tick == 2:  # as StepEndCheck does after projecting a step back
+                contacts[0].corrected(np.full(6, 1e-7))
+            rows[compiled] = [np.array(x) for c in contacts for x in c.rows(conf, 0.01)]
+            rows[compiled] += [np.array(x) for x in polygon.rows(conf, 0.01)]
+        assert tick == 0 or made[True][0][0]._has_predicted
+        for x, ref in zip(rows[True], rows[False]):
+            assert x.shape == ref.shape
+            assert np.max(np.abs(x - ref), initial=0.0) <= 1e-12 * max(1.0, np.max(np.abs(ref)))
+        q = pin.integrate(robot.model, q, rng.normal(size=robot.nv) * 1e-6)  # drift < cap
+        conf.update(q)
+
+
 @pytest.mark.parametrize("compiled", [True, False])
 def test_a_pose_target_is_checked_alike_on_both_paths(monkeypatch, robots, compiled):
     """A rigid SE3 is taken as a copy; a scaled, NaN or far-off one is the same WbikError."""

@@ -715,6 +715,43 @@ nb::object contact_residual(nb::handle conf, Eigen::Index frame, nb::handle pose
   return e_new;
 }
 
+// A holding contact's rows J dq = f (Contact.rows): J and e as contact_residual gives them,
+// f = -e, less the drift e - predicted when a prediction is held and the drift is below
+// drift_cap; predicted becomes e + f (what the rows predict for the next tick).
+void contact_rows(nb::handle conf, Eigen::Index frame, nb::handle pose, bool surface,
+                  double jlog_identity, Buffer predicted, bool has_predicted, double drift_cap,
+                  Buffer E, Buffer f) {
+  const size_t dim = surface ? 6 : 3;
+  if (predicted.size() != dim || f.size() != dim)
+    throw nb::value_error("contact_rows: predicted or f of the wrong size");
+  nb::object e_obj = contact_residual(conf, frame, pose, surface, jlog_identity, E);
+  const double *e = nb::cast<Values>(e_obj).data();
+  double *p = predicted.data(), *fv = f.data();
+  bool cancel = has_predicted;  // every |drift| below the cap (NaN is not)
+  for (size_t i = 0; cancel && i < dim; ++i) cancel = std::abs(e[i] - p[i]) < drift_cap;
+  for (size_t i = 0; i < dim; ++i) {
+    fv[i] = -e[i];
+    if (cancel) fv[i] -= e[i] - p[i];
+    p[i] = e[i] + fv[i];
+  }
+}
+
+// The support polygon's rows (SupportPolygon.rows): rows = N J_com,xy and upper =
+// scale (bound - N c_xy), N the edges' normals (k x 2), from the CoM and its Jacobian that
+// `data` holds.
+void polygon_rows(nb::handle data_obj, Values normals, Values bound, double scale, Buffer rows,
+                  Buffer upper) {
+  const Data &data = wrapped<Data>(data_obj, "a pin.Data");
+  const Eigen::Index k = bound.size(), nv = data.Jcom.cols();
+  if (normals.size() != size_t(2 * k) || rows.size() != size_t(k * nv) ||
+      upper.size() != size_t(k))
+    throw nb::value_error("polygon_rows: arrays of inconsistent sizes");
+  Eigen::Map<const RowMatrix> N(normals.data(), k, 2);
+  RowMap(rows.data(), k, nv).noalias() = N * data.Jcom.topRows<2>();
+  Eigen::Map<Eigen::VectorXd>(upper.data(), k) =
+      scale * (Eigen::Map<const Eigen::VectorXd>(bound.data(), k) - N * data.com[0].head<2>());
+}
+
 // How far the holding contacts would end off their poses after the step (StepEndCheck):
 // the largest |log6| (surface) or |p - p*| (point) coordinate at q (+) dq, from a forward
 // kinematics pass into `data` (a scratch Data).
@@ -1164,6 +1201,11 @@ NB_MODULE(_kernel, m) {
   m.attr("PIN_VERSION") = WBIK_PIN_VERSION;
   m.def("contact_residual", &contact_residual, nb::arg("conf"), nb::arg("frame"),
         nb::arg("pose").none(), nb::arg("surface"), nb::arg("jlog_identity"), nb::arg("J"));
+  m.def("contact_rows", &contact_rows, nb::arg("conf"), nb::arg("frame"), nb::arg("pose"),
+        nb::arg("surface"), nb::arg("jlog_identity"), nb::arg("predicted"),
+        nb::arg("has_predicted"), nb::arg("drift_cap"), nb::arg("E"), nb::arg("f"));
+  m.def("polygon_rows", &polygon_rows, nb::arg("data"), nb::arg("normals"), nb::arg("bound"),
+        nb::arg("scale"), nb::arg("rows"), nb::arg("upper"));
   m.def("step_end_error", &step_end_error, nb::arg("model"), nb::arg("data"), nb::arg("q"),
         nb::arg("dq"), nb::arg("frames"), nb::arg("poses"), nb::arg("surface"));
   m.def("frame_errors", &frame_errors, nb::arg("data"), nb::arg("frame"), nb::arg("target"));

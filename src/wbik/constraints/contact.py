@@ -135,7 +135,8 @@ class Contact:
         self.version = 0  # counts the switches and poses held: caches of the support key on it
         self._phase: int | None = None  # index of the current phase (None: not holding)
         self._held: int | None = None  # the phase whose pose is held
-        self._predicted: np.ndarray | None = None  # the residual the last rows predicted
+        self._predicted = np.zeros(self.dim)  # the residual the last rows predicted, ...
+        self._has_predicted = False  # ... once they did
         self._compiled = kernel.active()  # the residual from the compiled kernel
         self.update(0.0)
 
@@ -160,7 +161,7 @@ class Contact:
         if phase.rotation is not None and self.type == "surface":
             self.pose.rotation = phase.rotation
         self._held, self.version = self._phase, self.version + 1
-        self._predicted = None  # the residual the last rows predicted for this tick
+        self._has_predicted = False  # no rows predicted this tick's residual yet
 
     def sync(self, conf: Configuration) -> None:
         """Hold the pose of a phase that started since the last call (at conf)."""
@@ -179,14 +180,20 @@ class Contact:
             return self._none
         self.sync(conf)
         E, f = self._E, self._f
-        e = self.residual(conf, E)
-        np.negative(e, out=f)
-        if self._predicted is not None:
-            drift = e - self._predicted
-            if np.abs(drift).max() < DRIFT_CAP:
-                f -= drift
-        self._predicted = e + f
         self.labels = self._labels
+        if self._compiled:  # the same in one call
+            kernel.compiled.contact_rows(conf, self.frame_id, self.pose, self.type == "surface",
+                                         JLOG_IDENTITY, self._predicted, self._has_predicted,
+                                         DRIFT_CAP, E, f)
+        else:
+            e = self.residual(conf, E)
+            np.negative(e, out=f)
+            if self._has_predicted:
+                drift = e - self._predicted
+                if np.abs(drift).max() < DRIFT_CAP:
+                    f -= drift
+            np.add(e, f, out=self._predicted)
+        self._has_predicted = True
         return E, f
 
     def residual(self, conf: Configuration, J: np.ndarray) -> np.ndarray:
@@ -209,8 +216,8 @@ class Contact:
     def corrected(self, residual: np.ndarray) -> None:
         """The step's end was projected back onto the pose from ``residual`` (``StepEndCheck``):
         the next rows estimate the drift as if the step had been taken alone."""
-        if self._predicted is not None:
-            self._predicted = self._predicted - residual
+        if self._has_predicted:
+            self._predicted -= residual
 
     def errors(self, conf: Configuration) -> dict[str, float]:
         """How far the frame is from the held pose: position (m) and, for a surface contact,

@@ -23,6 +23,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
+from .. import kernel
 from ..configuration import Configuration
 from ..errors import WbikError
 from ..qp import INF
@@ -59,6 +60,7 @@ class SupportPolygon:
         self.normals, self.offsets = np.zeros((0, 2)), np.zeros(0)
         self.vertices = np.zeros((0, 2))
         self._rows, self._upper = np.zeros((0, contacts[0].robot.nv)), np.zeros(0)
+        self._compiled = kernel.active()  # the rows from the compiled kernel
 
     def polygon(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(normals k x 2, offsets k, vertices in order) of the unshrunk polygon of the
@@ -76,7 +78,7 @@ class SupportPolygon:
                         + ", ".join(c.name for c in self.contacts if c.active)
                         + ") has no area: it needs three support points not on one line "
                         "(a surface contact, or three point contacts)") from None
-                self.normals = hull.equations[:, :2]
+                self.normals = np.ascontiguousarray(hull.equations[:, :2])
                 self.offsets = -hull.equations[:, 2]
                 self.vertices = points[hull.vertices]
             else:
@@ -87,6 +89,7 @@ class SupportPolygon:
             k = len(self.offsets)
             self._bound = self.offsets - (self.margin + ROW_MARGIN)  # the shrunk polygon
             self._rows, self._lower = np.zeros((k, self._rows.shape[1])), np.full(k, -INF)
+            self._upper = np.zeros(k)
         return self.normals, self.offsets, self.vertices
 
     def distance_inside(self, com_xy: np.ndarray) -> float:
@@ -102,9 +105,14 @@ class SupportPolygon:
         for c in self.contacts:  # a contact that just started holds its pose first
             c.sync(conf)
         normals = self.polygon()[0]
-        np.dot(normals, conf.com_jacobian()[:2], out=self._rows)
-        gap = self._bound - normals.dot(conf.com()[:2])
-        self._upper = min(1.0, self.gain * dt) * gap
+        J = conf.com_jacobian()  # (the CoM and its Jacobian, computed once per update)
+        if self._compiled:  # the same in one call
+            kernel.compiled.polygon_rows(conf.data, normals, self._bound,
+                                         min(1.0, self.gain * dt), self._rows, self._upper)
+        else:
+            np.dot(normals, J[:2], out=self._rows)
+            gap = self._bound - normals.dot(conf.com()[:2])
+            np.multiply(min(1.0, self.gain * dt), gap, out=self._upper)
         return self._rows, self._lower, self._upper
 
     def active_rows(self, dq: np.ndarray, tolerance: float = 1e-9) -> int:
