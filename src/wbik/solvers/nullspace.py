@@ -51,7 +51,10 @@ def reduced_solve(solve, H, g, lb, ub, C, l, u, E, f) -> np.ndarray | None:
     square = lu[:m]  # U above the diagonal, L_1 (unit diagonal) below
     x0 = trtrs(square, trtrs(square, f, trans=1)[0], lower=1, trans=1, unitdiag=1)[0]
     Z = np.zeros((s, k))  # x_S = [x_0; 0] + Z x_N
-    Z[:m] = -trtrs(square, lu[m:].T, lower=1, trans=1, unitdiag=1)[0]
+    # column by column: a matrix right-hand side makes OpenBLAS wake its threads, which
+    # stalled ~1 solve in 10 by milliseconds on a busy 2-core machine
+    for j in range(k):
+        Z[:m, j] = -trtrs(square, lu[m + j], lower=1, trans=1, unitdiag=1)[0]
     Z[m:] = np.eye(k)
     H_F = H[F]
     H_SS, H_FS = H[S][:, S], H_F[:, S]
