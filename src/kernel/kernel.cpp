@@ -680,9 +680,9 @@ class Integrator {
 // A contact's residual to its held pose and its Jacobian (Contact.residual): a surface
 // contact e = log6(T*^-1 T_F) and J = Jlog6 J_F^local (J_F^local alone once |e| is below
 // jlog_identity, where Jlog6 = I to round-off); a point contact e = p_F - p* and J its world
-// Jacobian. Returns e as a new array and writes J (dim x nv).
-nb::object contact_residual(nb::handle conf, Eigen::Index frame, nb::handle pose, bool surface,
-                            double jlog_identity, Buffer J) {
+// Jacobian. Writes e (dim values) and J (dim x nv).
+void contact_error(nb::handle conf, Eigen::Index frame, nb::handle pose, bool surface,
+                   double jlog_identity, Buffer J, double *out) {
   const Model &model = wrapped<Model>(conf.attr("model"), "a pin.Model");
   Data &data = wrapped<Data>(conf.attr("data"), "a pin.Data");
   const auto &target = wrapped<pinocchio::SE3>(pose, "an SE3 pose");
@@ -690,8 +690,6 @@ nb::object contact_residual(nb::handle conf, Eigen::Index frame, nb::handle pose
   if (frame < 0 || frame >= Eigen::Index(model.nframes) || J.ndim() != 2 ||
       J.shape(0) != size_t(dim) || J.shape(1) != size_t(model.nv))
     throw nb::value_error("contact_residual: frame or J of the wrong shape");
-  double *out;
-  nb::object e_new = new_vector(size_t(dim), out);
   Eigen::Map<Eigen::VectorXd> e(out, dim);
   RowMap Jm(J.data(), dim, model.nv);
   Data::Matrix6x J6 = Data::Matrix6x::Zero(6, model.nv);
@@ -712,10 +710,18 @@ nb::object contact_residual(nb::handle conf, Eigen::Index frame, nb::handle pose
     pinocchio::getFrameJacobian(model, data, f, pinocchio::LOCAL_WORLD_ALIGNED, J6);
     Jm = J6.topRows<3>();
   }
+}
+
+// contact_error's e as a new array (Contact.residual), J written.
+nb::object contact_residual(nb::handle conf, Eigen::Index frame, nb::handle pose, bool surface,
+                            double jlog_identity, Buffer J) {
+  double *e;
+  nb::object e_new = new_vector(surface ? 6 : 3, e);
+  contact_error(conf, frame, pose, surface, jlog_identity, J, e);
   return e_new;
 }
 
-// A holding contact's rows J dq = f (Contact.rows): J and e as contact_residual gives them,
+// A holding contact's rows J dq = f (Contact.rows): J and e as contact_error gives them,
 // f = -e, less the drift e - predicted when a prediction is held and the drift is below
 // drift_cap; predicted becomes e + f (what the rows predict for the next tick).
 void contact_rows(nb::handle conf, Eigen::Index frame, nb::handle pose, bool surface,
@@ -724,8 +730,8 @@ void contact_rows(nb::handle conf, Eigen::Index frame, nb::handle pose, bool sur
   const size_t dim = surface ? 6 : 3;
   if (predicted.size() != dim || f.size() != dim)
     throw nb::value_error("contact_rows: predicted or f of the wrong size");
-  nb::object e_obj = contact_residual(conf, frame, pose, surface, jlog_identity, E);
-  const double *e = nb::cast<Values>(e_obj).data();
+  double e[6];
+  contact_error(conf, frame, pose, surface, jlog_identity, E, e);
   double *p = predicted.data(), *fv = f.data();
   bool cancel = has_predicted;  // every |drift| below the cap (NaN is not)
   for (size_t i = 0; cancel && i < dim; ++i) cancel = std::abs(e[i] - p[i]) < drift_cap;
