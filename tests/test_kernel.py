@@ -406,34 +406,83 @@ def test_another_daqp_is_called_through_python_and_said_so(monkeypatch):
 
 @needs_kernel
 def test_a_weighted_tick_is_one_kernel_call_where_the_stack_allows_it(monkeypatch, robots):
-    """Every task and the box compiled, no general rows, daqp: build, solve and clip in one
-    call, the same step as building and solving apart; a Python-only task, general rows or
-    another back end take the separate calls."""
+    """Every task and the box compiled, daqp: build, solve and clip in one call, general rows
+    (collisions) included, the same step as building and solving apart; a Python-only task
+    or another back end take the separate calls."""
     robot = robots("panda")
     monkeypatch.setenv("WBIK_KERNEL", "1")
     limits = [wbik.ConfigurationLimit(robot), wbik.VelocityLimit(robot)]
     hand = wbik.FrameTask(robot, "panda_hand", 1.0, 1.0)
-    stack = wbik.Stack(robot.nv, [hand, wbik.PostureTask(robot, 1e-3)], limits)
-    one, apart = wbik.WeightedSolver(stack), wbik.WeightedSolver(stack)
-    apart._one_call = None
-    assert stack.one_call and one._one_call is not None
-    conf = wbik.Configuration(robot)
-    rng = np.random.default_rng(5)
-    for _ in range(10):
-        conf.update(random_configuration(robot, rng))
-        hand.set_target(pin.SE3(np.eye(3), rng.uniform(-0.6, 0.6, 3)))
-        dq = one.solve(conf, 0.01)
-        lb, ub = stack.qp.lb.copy(), stack.qp.ub.copy()
-        assert one.report.ok and np.array_equal(dq, apart.solve(conf, 0.01))
-        assert np.all(dq >= lb) and np.all(dq <= ub) and np.any(dq == ub) | np.any(dq == lb)
-    look = wbik.LookAtTask(robot, "panda_hand", axis=(0, 0, 1))
-    assert not wbik.Stack(robot.nv, [hand, look], limits).one_call
-    obstacle = wbik.Obstacle("ball", "sphere", pin.SE3(np.eye(3), np.array([0.5, 0, 0.5])),
-                             radius=0.05)
+    obstacle = wbik.Obstacle("ball", "sphere", pin.SE3(np.eye(3), np.array([0.4, 0, 0.5])),
+                             radius=0.25)
     avoid = wbik.CollisionAvoidance(wbik.CollisionScene(robot, [obstacle],
                                                         self_collision=False))
-    assert not wbik.Stack(robot.nv, [hand], [*limits, avoid]).one_call
+    for constraints in (limits, [*limits, avoid]):
+        stack = wbik.Stack(robot.nv, [hand, wbik.PostureTask(robot, 1e-3)], constraints)
+        one, apart = wbik.WeightedSolver(stack), wbik.WeightedSolver(stack)
+        apart._one_call = None
+        assert stack.one_call and one._one_call is not None
+        conf = wbik.Configuration(robot)
+        rng = np.random.default_rng(5)
+        rows = relaxed = 0  # (both happen: the ball is within range, or overlaps the arm)
+        for _ in range(10):
+            conf.update(random_configuration(robot, rng))
+            hand.set_target(pin.SE3(np.eye(3), rng.uniform(-0.6, 0.6, 3)))
+            dq = one.solve(conf, 0.01)
+            lb, ub = stack.qp.lb.copy(), stack.qp.ub.copy()
+            rows += 0 if stack.qp.constraints is None else len(stack.qp.constraints.C)
+            relaxed += bool(one.report.relaxed)
+            assert one.report.ok and np.array_equal(dq, apart.solve(conf, 0.01))
+            assert one.report.relaxed == apart.report.relaxed
+            assert np.all(dq >= lb) and np.all(dq <= ub) and np.any(dq == ub) | np.any(dq == lb)
+        assert constraints is limits or rows > 0 and relaxed > 0
+    look = wbik.LookAtTask(robot, "panda_hand", axis=(0, 0, 1))
+    assert not wbik.Stack(robot.nv, [hand, look], limits).one_call
     assert wbik.WeightedSolver(stack, "proxsuite")._one_call is None
+
+
+def _balance_run(robot, one_call: bool, ticks: int = 60) -> np.ndarray:
+    """TALOS reaching forward with the right hand on its two soles (the left lifts after
+    0.3 s) and the support polygon: the configurations of a run, one kernel call per tick
+    or built and solved apart."""
+    feet = [wbik.Contact(robot, "left_sole_link", phases=[(0.0, 0.3)]),
+            wbik.Contact(robot, "right_sole_link")]
+    hand = wbik.FrameTask(robot, "gripper_right_base_link", 10.0, 0.0)
+    tasks = [hand, wbik.ComTask(robot, 1.0, axes="z"), wbik.PostureTask(robot, 1e-2)]
+    stack = wbik.Stack(robot.nv, tasks, [wbik.ConfigurationLimit(robot),
+                                         wbik.VelocityLimit(robot), *feet,
+                                         wbik.SupportPolygon(feet)])
+    solver = wbik.WeightedSolver(stack)
+    assert stack._bindable and solver._one_call is not None
+    if not one_call:
+        solver._one_call = None
+    conf = wbik.Configuration(robot)
+    for t in tasks:
+        t.set_target_from_configuration(conf)
+    start = hand.target.translation.copy()
+    out = []
+    for k in range(ticks):
+        t = (k + 1) * 0.01
+        hand.set_target(pin.SE3(hand.target.rotation, start + [min(t, 0.4), -0.1 * t, 0.0]))
+        for c in feet:
+            c.update(t)
+        conf.integrate(solver.solve(conf, 0.01))
+        assert solver.report.ok and not solver.report.relaxed
+        out.append(conf.q.copy())
+    assert (stack._bound_key is not None) == one_call
+    return np.array(out)
+
+
+@needs_kernel
+def test_contact_and_polygon_rows_written_by_the_kernel_give_the_same_run(monkeypatch, robots):
+    """Contacts and a support polygon: the kernel writes their rows itself each tick (bound
+    once per layout, again when the left foot lifts) and checks the step's end, in the same
+    call as the build and the solve; the run is the one built and solved apart."""
+    monkeypatch.setenv("WBIK_KERNEL", "1")
+    robot = robots("talos")
+    one, apart = _balance_run(robot, True), _balance_run(robot, False)
+    assert np.abs(one - apart).max() < 1e-12
+    assert np.abs(one[-1] - one[0]).max() > 0.05  # (the robot moved)
 
 
 CLOSED_FORMS = [("ur5", "tool0", None), ("kinova", "j2s6s200_end_effector", None),

@@ -177,13 +177,26 @@ class Daqp {
         ub.size() != size_t(n) || l.size() != size_t(mc) || u.size() != size_t(mc) ||
         f.size() != size_t(m))
       throw nb::value_error("daqp reduced: arrays of inconsistent shapes");
-    Eigen::Map<const RowMatrix> Hm(H.data(), n, n), Em(E.data(), m, n), Cm(C.data(), mc, n);
-    const double *lbv = lb.data(), *ubv = ub.data(), *lv = l.data(), *uv = u.data();
+    double *x;
+    nb::object out = new_vector(n, x);
+    return reduce(H.data(), g.data(), lb.data(), ub.data(), C.data(), mc, l.data(), u.data(),
+                  E.data(), m, f.data(), n, rank_tolerance, x) > 0 ? out : nb::none();
+  }
+
+  static constexpr int NOT_REDUCED = -1000;  // reduce's flag: the elimination does not apply
+
+  // reduced's work on raw arrays (row-major C: mc x n, E: m x n): daqp's exitflag on the
+  // reduced QP (> 0: x written), or NOT_REDUCED.
+  int reduce(const double *H, const double *g, const double *lbv, const double *ubv,
+             const double *C, Eigen::Index mc, const double *lv, const double *uv,
+             const double *E, Eigen::Index m, const double *f, Eigen::Index n,
+             double rank_tolerance, double *x) {
+    Eigen::Map<const RowMatrix> Hm(H, n, n), Em(E, m, n), Cm(C, mc, n);
     S_.clear();
     F_.clear();
     for (Eigen::Index j = 0; j < n; ++j) ((Em.col(j).array() != 0.0).any() ? S_ : F_).push_back(j);
     const Eigen::Index s = S_.size(), nf = F_.size(), k = s - m;
-    if (k <= 0) return nb::none();
+    if (k <= 0) return NOT_REDUCED;
     // P E_S^T = [L_1; L_2] U, Gaussian elimination with partial pivoting in place (as
     // LAPACK's getrf); the pivots reorder S, the basic coordinates first
     lu_ = Em(Eigen::all, S_).transpose();
@@ -194,16 +207,16 @@ class Daqp {
         lu_.row(j).swap(lu_.row(j + pivot));
         std::swap(S_[j], S_[j + pivot]);
       }
-      if (lu_(j, j) == 0.0) return nb::none();
+      if (lu_(j, j) == 0.0) return NOT_REDUCED;
       lu_.col(j).tail(s - j - 1) /= lu_(j, j);
       lu_.bottomRightCorner(s - j - 1, m - j - 1).noalias() -=
           lu_.col(j).tail(s - j - 1) * lu_.row(j).tail(m - j - 1);
     }
     const auto diagonal = lu_.diagonal().cwiseAbs();
-    if (!(diagonal.minCoeff() > rank_tolerance * diagonal.maxCoeff())) return nb::none();
+    if (!(diagonal.minCoeff() > rank_tolerance * diagonal.maxCoeff())) return NOT_REDUCED;
     const auto L1T = lu_.topRows(m).triangularView<Eigen::UnitLower>().transpose();
     Eigen::VectorXd x0 = lu_.topRows(m).triangularView<Eigen::Upper>().transpose().solve(
-        Eigen::Map<const Eigen::VectorXd>(f.data(), m));
+        Eigen::Map<const Eigen::VectorXd>(f, m));
     L1T.solveInPlace(x0);
     Z_.resize(s, k);  // x_S = [x_0; 0] + Z x_N
     Z_.topRows(m) = -lu_.bottomRows(k).transpose();
@@ -218,8 +231,8 @@ class Daqp {
     Hr_.bottomLeftCorner(k, nf) = Hr_.topRightCorner(nf, k).transpose();
     Hr_.bottomRightCorner(k, k) = Z.transpose().lazyProduct(H_SS.lazyProduct(Z));
     Eigen::VectorXd gr(nr), gS(s);
-    for (Eigen::Index i = 0; i < s; ++i) gS[i] = g.data()[S_[i]];
-    for (Eigen::Index i = 0; i < nf; ++i) gr[i] = g.data()[F_[i]];
+    for (Eigen::Index i = 0; i < s; ++i) gS[i] = g[S_[i]];
+    for (Eigen::Index i = 0; i < nf; ++i) gr[i] = g[F_[i]];
     gr.head(nf) += H_FS.leftCols(m).lazyProduct(x0);
     gS += H_SS.leftCols(m).lazyProduct(x0);
     gr.tail(k) = Z.transpose().lazyProduct(gS);
@@ -248,16 +261,15 @@ class Daqp {
     }
     sense_.assign(nr + rows, 0);
     z_.resize(nr);
-    if (solve(Hr_.data(), gr.data(), rows ? A_.data() : nullptr, upper_.data(), lower_.data(),
-              sense_.data(), int(nr), int(nr + rows), int(nr), z_.data()) <= 0)
-      return nb::none();
-    double *x;
-    nb::object out = new_vector(n, x);
+    const int flag = solve(Hr_.data(), gr.data(), rows ? A_.data() : nullptr, upper_.data(),
+                           lower_.data(), sense_.data(), int(nr), int(nr + rows), int(nr),
+                           z_.data());
+    if (flag <= 0) return flag;
     for (Eigen::Index i = 0; i < nf; ++i) x[F_[i]] = z_[i];
     for (Eigen::Index i = 0; i < k; ++i) x[S_[m + i]] = z_[nf + i];
     x0.noalias() += Z.topRows(m).lazyProduct(z_.tail(k));
     for (Eigen::Index i = 0; i < m; ++i) x[S_[i]] = x0[i];
-    return out;
+    return flag;
   }
 
   // daqp's exitflag (> 0: solved, x written).
@@ -284,6 +296,93 @@ class Daqp {
   Eigen::VectorXd upper_, lower_, z_;
   std::vector<int> sense_;
 };
+
+// A contact's residual to its held pose and its Jacobian (Contact.residual): a surface
+// contact e = log6(T*^-1 T_F) and J = Jlog6 J_F^local (J_F^local alone once |e| is below
+// jlog_identity, where Jlog6 = I to round-off); a point contact e = p_F - p* and J its world
+// Jacobian. Writes e (dim values) and J (dim x nv).
+void contact_error(const Model &model, Data &data, pinocchio::FrameIndex f,
+                   const pinocchio::SE3 &target, bool surface, double jlog_identity,
+                   double *J, double *out) {
+  const Eigen::Index dim = surface ? 6 : 3;
+  Eigen::Map<Eigen::VectorXd> e(out, dim);
+  RowMap Jm(J, dim, model.nv);
+  Data::Matrix6x J6 = Data::Matrix6x::Zero(6, model.nv);
+  if (surface) {
+    const pinocchio::SE3 error = target.actInv(data.oMf[f]);
+    e = pinocchio::log6(error).toVector();
+    pinocchio::getFrameJacobian(model, data, f, pinocchio::LOCAL, J6);
+    if (e.cwiseAbs().maxCoeff() < jlog_identity) {
+      Jm = J6;
+    } else {
+      Eigen::Matrix<double, 6, 6> Jlog;
+      pinocchio::Jlog6(error, Jlog);
+      Jm.noalias() = Jlog * J6;
+    }
+  } else {
+    e = data.oMf[f].translation() - target.translation();
+    pinocchio::getFrameJacobian(model, data, f, pinocchio::LOCAL_WORLD_ALIGNED, J6);
+    Jm = J6.topRows<3>();
+  }
+}
+
+void contact_error(nb::handle conf, Eigen::Index frame, nb::handle pose, bool surface,
+                   double jlog_identity, Buffer J, double *out) {
+  const Model &model = wrapped<Model>(conf.attr("model"), "a pin.Model");
+  Data &data = wrapped<Data>(conf.attr("data"), "a pin.Data");
+  const auto &target = wrapped<pinocchio::SE3>(pose, "an SE3 pose");
+  const size_t dim = surface ? 6 : 3;
+  if (frame < 0 || frame >= Eigen::Index(model.nframes) || J.ndim() != 2 ||
+      J.shape(0) != dim || J.shape(1) != size_t(model.nv))
+    throw nb::value_error("contact_residual: frame or J of the wrong shape");
+  contact_error(model, data, pinocchio::FrameIndex(frame), target, surface, jlog_identity,
+                J.data(), out);
+}
+
+// f = -e, less the drift e - predicted when a prediction is held and every |drift| is below
+// drift_cap; predicted becomes e + f (what the rows predict for the next tick).
+void contact_target(const double *e, double *predicted, bool has_predicted, double drift_cap,
+                    size_t dim, double *f) {
+  bool cancel = has_predicted;  // (NaN is not below the cap)
+  for (size_t i = 0; cancel && i < dim; ++i) cancel = std::abs(e[i] - predicted[i]) < drift_cap;
+  for (size_t i = 0; i < dim; ++i) {
+    f[i] = -e[i];
+    if (cancel) f[i] -= e[i] - predicted[i];
+    predicted[i] = e[i] + f[i];
+  }
+}
+
+// The support polygon's rows = N J_com,xy and upper = scale (bound - N c_xy) (N: the edges'
+// normals, k x 2), from the CoM and its Jacobian that data holds.
+void write_polygon_rows(const Data &data, const double *normals, const double *bound, Eigen::Index k,
+                  double scale, double *rows, double *upper) {
+  Eigen::Map<const RowMatrix> N(normals, k, 2);
+  RowMap(rows, k, data.Jcom.cols()).noalias() = N * data.Jcom.topRows<2>();
+  Eigen::Map<Eigen::VectorXd>(upper, k) =
+      scale * (Eigen::Map<const Eigen::VectorXd>(bound, k) - N * data.com[0].head<2>());
+}
+
+// The largest |log6| (surface) or |p - p*| (point) coordinate of the frames off their poses
+// at q (+) dq, from a forward kinematics pass into data (a scratch Data).
+double step_end_worst(const Model &model, Data &data, const double *q, const double *dq,
+                      const std::vector<Eigen::Index> &frames,
+                      const std::vector<const pinocchio::SE3 *> &poses,
+                      const std::vector<int> &surface) {
+  Eigen::VectorXd q_end(model.nq);
+  pinocchio::integrate(model, Eigen::Map<const Eigen::VectorXd>(q, model.nq),
+                       Eigen::Map<const Eigen::VectorXd>(dq, model.nv), q_end);
+  pinocchio::forwardKinematics(model, data, q_end);
+  double worst = 0.0;
+  for (size_t i = 0; i < frames.size(); ++i) {
+    const pinocchio::SE3 &placement =
+        pinocchio::updateFramePlacement(model, data, pinocchio::FrameIndex(frames[i]));
+    const double off =
+        surface[i] ? pinocchio::log6(poses[i]->actInv(placement)).toVector().cwiseAbs().maxCoeff()
+                   : (placement.translation() - poses[i]->translation()).cwiseAbs().maxCoeff();
+    worst = std::max(worst, off);
+  }
+  return worst;
+}
 
 enum class Kind { Python, Pose, Position, Orientation, Com };
 
@@ -520,6 +619,113 @@ class StackKernel : public TaskRows {
     return clip_into(x_.data(), lb_buf_.data(), ub_buf_.data(), dq.data(), size_t(n)) ? flag : 0;
   }
 
+  // The same for a stack with general rows lower <= rows x <= upper (row-major, m x nv),
+  // the first mi inequalities and the others equalities (lower = upper): the equalities
+  // eliminated first (Daqp.reduce), else (dependent rows, or a failed reduced QP) all rows
+  // to daqp as DaqpBackend.solve_stacked gives them; the step clipped into the box into dq.
+  int solve_rows(nb::handle conf, double dt, Daqp &daqp, Buffer dq, Values rows, Values lower,
+                 Values upper, size_t mi, double rank_tolerance) {
+    const size_t n = size_t(nv_), m = lower.size();
+    if (dq.size() != n || rows.size() != m * n || upper.size() != m || mi > m)
+      throw nb::value_error("StackKernel.solve_rows: arrays of inconsistent shapes");
+    build(conf, dt);
+    return solve_built(daqp, rows.data(), lower.data(), upper.data(), m, mi, rank_tolerance,
+                       dq.data());
+  }
+
+  // Rows the kernel writes itself each tick (Stack._bind_rows, for one layout of the rows:
+  // until a contact switches): the Stack's row buffers, the first mi rows inequalities; each
+  // contact (a wbik Contact that holds) at its row among the equalities, the support
+  // polygons (SupportPolygon, their edges as they are now) at theirs; the scratch Data of
+  // the step-end check (None: no check) for the contacts.
+  void bind_rows(Buffer rows, Buffer lower, Buffer upper, size_t mi, std::vector<nb::object> contacts,
+                 std::vector<Eigen::Index> contact_rows, std::vector<nb::object> polygons,
+                 std::vector<Eigen::Index> polygon_rows, double jlog_identity, double drift_cap,
+                 nb::object step_data) {
+    const size_t m = lower.size();
+    if (rows.size() != m * size_t(nv_) || upper.size() != m || mi > m ||
+        contact_rows.size() != contacts.size() || polygon_rows.size() != polygons.size())
+      throw nb::value_error("StackKernel.bind_rows: arrays of inconsistent shapes");
+    bound_.clear();
+    bound_polygons_.clear();
+    for (size_t i = 0; i < contacts.size(); ++i) {
+      nb::object c = contacts[i];
+      const bool surface = nb::cast<int>(c.attr("dim")) == 6;
+      const Eigen::Index row = contact_rows[i], dim = surface ? 6 : 3;
+      Buffer predicted = nb::cast<Buffer>(c.attr("_predicted"));
+      const Eigen::Index frame = nb::cast<Eigen::Index>(c.attr("frame_id"));
+      if (row < Eigen::Index(mi) || row + dim > Eigen::Index(m) || predicted.size() != size_t(dim))
+        throw nb::value_error("StackKernel.bind_rows: a contact's rows out of range");
+      check_frames(*model_, {frame});
+      bound_.push_back({c, pinocchio::FrameIndex(frame), surface, row, predicted});
+    }
+    for (size_t i = 0; i < polygons.size(); ++i) {
+      nb::object p = polygons[i];
+      Values normals = nb::cast<Values>(p.attr("normals"));
+      Values bound = nb::cast<Values>(p.attr("_bound"));
+      const Eigen::Index k = Eigen::Index(bound.size()), row = polygon_rows[i];
+      if (normals.size() != size_t(2 * k) || row < 0 || row + k > Eigen::Index(mi))
+        throw nb::value_error("StackKernel.bind_rows: a polygon's rows out of range");
+      bound_polygons_.push_back(
+          {row, k, RowMatrix(Eigen::Map<const RowMatrix>(normals.data(), k, 2)),
+           Eigen::Map<const Eigen::VectorXd>(bound.data(), k), nb::cast<double>(p.attr("gain"))});
+    }
+    rows_ = rows;
+    rows_lower_ = lower;
+    rows_upper_ = upper;
+    mi_ = mi;
+    jlog_identity_ = jlog_identity;
+    drift_cap_ = drift_cap;
+    step_data_ = step_data;
+    step_end_ = 0.0;
+  }
+
+  // A tick of solve_rows with the bound rows written here first (each contact's drift
+  // estimate kept in its _predicted, as Contact.rows does), then, when there is a step-end
+  // check, how far the contacts end off their poses after the step (step_end_error).
+  int solve_bound_rows(nb::handle conf, double dt, Daqp &daqp, Buffer dq, double rank_tolerance) {
+    const size_t n = size_t(nv_), m = rows_lower_.size();
+    if (dq.size() != n) throw nb::value_error("StackKernel.solve_bound_rows: dq of the wrong size");
+    Data &data = use(conf);
+    double *rows = rows_.data(), *lower = rows_lower_.data(), *upper = rows_upper_.data();
+    for (BoundContact &c : bound_) {
+      const auto &pose = wrapped<pinocchio::SE3>(c.contact.attr("pose"), "an SE3 pose");
+      const bool has_predicted = nb::cast<bool>(c.contact.attr("_has_predicted"));
+      double e[6];
+      const size_t dim = c.surface ? 6 : 3;
+      contact_error(*model_, data, c.frame, pose, c.surface, jlog_identity_, rows + c.row * n, e);
+      contact_target(e, c.predicted.data(), has_predicted, drift_cap_, dim, lower + c.row);
+      std::copy_n(lower + c.row, dim, upper + c.row);
+      c.contact.attr("_has_predicted") = true;
+    }
+    if (!bound_polygons_.empty() && !nb::cast<bool>(conf.attr("_com_ready"))) {
+      pinocchio::jacobianCenterOfMass(*model_, data, false);
+      conf.attr("_com_ready") = true;
+    }
+    for (const BoundPolygon &p : bound_polygons_)
+      write_polygon_rows(data, p.normals.data(), p.bound.data(), p.k, std::min(1.0, p.gain * dt),
+                   rows + p.row * n, upper + p.row);
+    build(conf, dt);
+    const int flag = solve_built(daqp, rows, lower, upper, m, mi_, rank_tolerance, dq.data());
+    if (flag > 0 && !step_data_.is_none() && !bound_.empty()) {
+      Values q = values(conf.attr("q"), size_t(model_->nq), "q");
+      step_frames_.clear();
+      step_poses_.clear();
+      step_surface_.clear();
+      for (const BoundContact &c : bound_) {
+        step_frames_.push_back(Eigen::Index(c.frame));
+        step_poses_.push_back(&wrapped<pinocchio::SE3>(c.contact.attr("pose"), "an SE3 pose"));
+        step_surface_.push_back(c.surface);
+      }
+      step_end_ = step_end_worst(*model_, wrapped<Data>(step_data_, "a pin.Data"), q.data(),
+                                 dq.data(), step_frames_, step_poses_, step_surface_);
+    }
+    return flag;
+  }
+
+  // The step-end error of the last solve_bound_rows (0 before one, or with no check).
+  double step_end() const { return step_end_; }
+
   // Rows of the compiled tasks at conf's kinematics (raw: e and J), then for all rows:
   // A <- sqrt(W) A, b <- sqrt(W) gain e - dt sqrt(W) (1 - gain) v*, H = A^T A + diag, g = A^T b;
   // then the compiled diagonal tasks' share of g, and the box when its limits were added.
@@ -614,6 +820,47 @@ class StackKernel : public TaskRows {
     }
   }
 
+  // daqp on the built QP and the rows (see solve_rows); the step clipped into dq.
+  int solve_built(Daqp &daqp, const double *rows, const double *lower, const double *upper,
+                  size_t m, size_t mi, double rank_tolerance, double *dq) {
+    const size_t n = size_t(nv_);
+    x_.resize(n);
+    int flag = Daqp::NOT_REDUCED;
+    if (m > mi)
+      flag = daqp.reduce(H_buf_.data(), g_buf_.data(), lb_buf_.data(), ub_buf_.data(), rows,
+                         Eigen::Index(mi), lower, upper, rows + mi * n, Eigen::Index(m - mi),
+                         lower + mi, Eigen::Index(n), rank_tolerance, x_.data());
+    if (flag <= 0) {  // the QP as stated: the box as simple bounds, then the rows
+      bounds_upper_.resize(n + m);
+      bounds_lower_.resize(n + m);
+      std::copy_n(ub_buf_.data(), n, bounds_upper_.begin());
+      std::copy_n(upper, m, bounds_upper_.begin() + n);
+      std::copy_n(lb_buf_.data(), n, bounds_lower_.begin());
+      std::copy_n(lower, m, bounds_lower_.begin() + n);
+      rows_sense_.assign(n + m, 0);
+      std::fill(rows_sense_.begin() + n + mi, rows_sense_.end(), 5);
+      flag = daqp.solve(H_buf_.data(), g_buf_.data(), m ? rows : nullptr, bounds_upper_.data(),
+                        bounds_lower_.data(), rows_sense_.data(), int(n), int(n + m), int(n),
+                        x_.data());
+    }
+    if (flag <= 0) return flag;
+    return clip_into(x_.data(), lb_buf_.data(), ub_buf_.data(), dq, n) ? flag : 0;
+  }
+
+  struct BoundContact {
+    nb::object contact;  // read each tick: its pose, whether it holds a prediction
+    pinocchio::FrameIndex frame;
+    bool surface;
+    Eigen::Index row;
+    Buffer predicted;
+  };
+  struct BoundPolygon {
+    Eigen::Index row, k;
+    RowMatrix normals;
+    Eigen::VectorXd bound;
+    double gain;
+  };
+
   static void check_indices(const std::vector<Eigen::Index> &index, Eigen::Index n,
                             const char *what) {
     for (Eigen::Index i : index)
@@ -629,6 +876,18 @@ class StackKernel : public TaskRows {
   Eigen::VectorXd difference_;
   std::vector<double> x_;       // solve's scratch: daqp's solution
   std::vector<int> box_sense_;  // solve's: the box as inequalities
+  std::vector<double> bounds_upper_, bounds_lower_;  // solve_rows': the box and the rows
+  std::vector<int> rows_sense_;
+  // bind_rows': the rows the kernel writes, their buffers, the step-end check
+  std::vector<BoundContact> bound_;
+  std::vector<BoundPolygon> bound_polygons_;
+  Buffer rows_, rows_lower_, rows_upper_;
+  size_t mi_ = 0;
+  double jlog_identity_ = 0.0, drift_cap_ = 0.0, step_end_ = 0.0;
+  nb::object step_data_;
+  std::vector<Eigen::Index> step_frames_;
+  std::vector<const pinocchio::SE3 *> step_poses_;
+  std::vector<int> step_surface_;
 };
 
 // q (+) v on the manifold, each limited joint kept no further outside its range than it was
@@ -677,41 +936,6 @@ class Integrator {
   Eigen::VectorXd lower_, upper_;
 };
 
-// A contact's residual to its held pose and its Jacobian (Contact.residual): a surface
-// contact e = log6(T*^-1 T_F) and J = Jlog6 J_F^local (J_F^local alone once |e| is below
-// jlog_identity, where Jlog6 = I to round-off); a point contact e = p_F - p* and J its world
-// Jacobian. Writes e (dim values) and J (dim x nv).
-void contact_error(nb::handle conf, Eigen::Index frame, nb::handle pose, bool surface,
-                   double jlog_identity, Buffer J, double *out) {
-  const Model &model = wrapped<Model>(conf.attr("model"), "a pin.Model");
-  Data &data = wrapped<Data>(conf.attr("data"), "a pin.Data");
-  const auto &target = wrapped<pinocchio::SE3>(pose, "an SE3 pose");
-  const Eigen::Index dim = surface ? 6 : 3;
-  if (frame < 0 || frame >= Eigen::Index(model.nframes) || J.ndim() != 2 ||
-      J.shape(0) != size_t(dim) || J.shape(1) != size_t(model.nv))
-    throw nb::value_error("contact_residual: frame or J of the wrong shape");
-  Eigen::Map<Eigen::VectorXd> e(out, dim);
-  RowMap Jm(J.data(), dim, model.nv);
-  Data::Matrix6x J6 = Data::Matrix6x::Zero(6, model.nv);
-  const pinocchio::FrameIndex f(frame);
-  if (surface) {
-    const pinocchio::SE3 error = target.actInv(data.oMf[f]);
-    e = pinocchio::log6(error).toVector();
-    pinocchio::getFrameJacobian(model, data, f, pinocchio::LOCAL, J6);
-    if (e.cwiseAbs().maxCoeff() < jlog_identity) {
-      Jm = J6;
-    } else {
-      Eigen::Matrix<double, 6, 6> Jlog;
-      pinocchio::Jlog6(error, Jlog);
-      Jm.noalias() = Jlog * J6;
-    }
-  } else {
-    e = data.oMf[f].translation() - target.translation();
-    pinocchio::getFrameJacobian(model, data, f, pinocchio::LOCAL_WORLD_ALIGNED, J6);
-    Jm = J6.topRows<3>();
-  }
-}
-
 // contact_error's e as a new array (Contact.residual), J written.
 nb::object contact_residual(nb::handle conf, Eigen::Index frame, nb::handle pose, bool surface,
                             double jlog_identity, Buffer J) {
@@ -721,9 +945,8 @@ nb::object contact_residual(nb::handle conf, Eigen::Index frame, nb::handle pose
   return e_new;
 }
 
-// A holding contact's rows J dq = f (Contact.rows): J and e as contact_error gives them,
-// f = -e, less the drift e - predicted when a prediction is held and the drift is below
-// drift_cap; predicted becomes e + f (what the rows predict for the next tick).
+// A holding contact's rows J dq = f (Contact.rows): J and e as contact_error gives them, f
+// as contact_target does.
 void contact_rows(nb::handle conf, Eigen::Index frame, nb::handle pose, bool surface,
                   double jlog_identity, Buffer predicted, bool has_predicted, double drift_cap,
                   Buffer E, Buffer f) {
@@ -732,18 +955,10 @@ void contact_rows(nb::handle conf, Eigen::Index frame, nb::handle pose, bool sur
     throw nb::value_error("contact_rows: predicted or f of the wrong size");
   double e[6];
   contact_error(conf, frame, pose, surface, jlog_identity, E, e);
-  double *p = predicted.data(), *fv = f.data();
-  bool cancel = has_predicted;  // every |drift| below the cap (NaN is not)
-  for (size_t i = 0; cancel && i < dim; ++i) cancel = std::abs(e[i] - p[i]) < drift_cap;
-  for (size_t i = 0; i < dim; ++i) {
-    fv[i] = -e[i];
-    if (cancel) fv[i] -= e[i] - p[i];
-    p[i] = e[i] + fv[i];
-  }
+  contact_target(e, predicted.data(), has_predicted, drift_cap, dim, f.data());
 }
 
-// The support polygon's rows (SupportPolygon.rows): rows = N J_com,xy and upper =
-// scale (bound - N c_xy), N the edges' normals (k x 2), from the CoM and its Jacobian that
+// The support polygon's rows (SupportPolygon.rows), from the CoM and its Jacobian that
 // `data` holds.
 void polygon_rows(nb::handle data_obj, Values normals, Values bound, double scale, Buffer rows,
                   Buffer upper) {
@@ -752,15 +967,10 @@ void polygon_rows(nb::handle data_obj, Values normals, Values bound, double scal
   if (normals.size() != size_t(2 * k) || rows.size() != size_t(k * nv) ||
       upper.size() != size_t(k))
     throw nb::value_error("polygon_rows: arrays of inconsistent sizes");
-  Eigen::Map<const RowMatrix> N(normals.data(), k, 2);
-  RowMap(rows.data(), k, nv).noalias() = N * data.Jcom.topRows<2>();
-  Eigen::Map<Eigen::VectorXd>(upper.data(), k) =
-      scale * (Eigen::Map<const Eigen::VectorXd>(bound.data(), k) - N * data.com[0].head<2>());
+  write_polygon_rows(data, normals.data(), bound.data(), k, scale, rows.data(), upper.data());
 }
 
-// How far the holding contacts would end off their poses after the step (StepEndCheck):
-// the largest |log6| (surface) or |p - p*| (point) coordinate at q (+) dq, from a forward
-// kinematics pass into `data` (a scratch Data).
+// How far the holding contacts would end off their poses after the step (StepEndCheck).
 double step_end_error(nb::handle model_obj, nb::handle data_obj, Values q, Values dq,
                       std::vector<Eigen::Index> frames, std::vector<nb::object> poses,
                       std::vector<int> surface) {
@@ -769,22 +979,10 @@ double step_end_error(nb::handle model_obj, nb::handle data_obj, Values q, Value
   if (q.size() != size_t(model.nq) || dq.size() != size_t(model.nv) ||
       poses.size() != frames.size() || surface.size() != frames.size())
     throw nb::value_error("step_end_error: arrays of inconsistent sizes");
-  Eigen::VectorXd q_end(model.nq);
-  pinocchio::integrate(model, Eigen::Map<const Eigen::VectorXd>(q.data(), model.nq),
-                       Eigen::Map<const Eigen::VectorXd>(dq.data(), model.nv), q_end);
-  pinocchio::forwardKinematics(model, data, q_end);
-  double worst = 0.0;
   check_frames(model, frames);
-  for (size_t i = 0; i < frames.size(); ++i) {
-    const pinocchio::SE3 &placement =
-        pinocchio::updateFramePlacement(model, data, pinocchio::FrameIndex(frames[i]));
-    const auto &pose = wrapped<pinocchio::SE3>(poses[i], "an SE3 pose");
-    const double off =
-        surface[i] ? pinocchio::log6(pose.actInv(placement)).toVector().cwiseAbs().maxCoeff()
-                   : (placement.translation() - pose.translation()).cwiseAbs().maxCoeff();
-    worst = std::max(worst, off);
-  }
-  return worst;
+  std::vector<const pinocchio::SE3 *> targets;
+  for (nb::handle pose : poses) targets.push_back(&wrapped<pinocchio::SE3>(pose, "an SE3 pose"));
+  return step_end_worst(model, data, q.data(), dq.data(), frames, targets, surface);
 }
 
 // A frame's errors to its target (FrameTask.errors): |log6(T*^-1 T)|, |p - p*| and the angle
@@ -1279,5 +1477,15 @@ NB_MODULE(_kernel, m) {
       .def("build", &StackKernel::build, nb::arg("conf"), nb::arg("dt"))
       .def("solve", &StackKernel::solve, nb::arg("conf"), nb::arg("dt"), nb::arg("daqp"),
            nb::arg("dq"))
+      .def("solve_rows", &StackKernel::solve_rows, nb::arg("conf"), nb::arg("dt"),
+           nb::arg("daqp"), nb::arg("dq"), nb::arg("rows"), nb::arg("lower"), nb::arg("upper"),
+           nb::arg("mi"), nb::arg("rank_tolerance"))
+      .def("bind_rows", &StackKernel::bind_rows, nb::arg("rows"), nb::arg("lower"),
+           nb::arg("upper"), nb::arg("mi"), nb::arg("contacts"), nb::arg("contact_rows"),
+           nb::arg("polygons"), nb::arg("polygon_rows"), nb::arg("jlog_identity"),
+           nb::arg("drift_cap"), nb::arg("step_data").none())
+      .def("solve_bound_rows", &StackKernel::solve_bound_rows, nb::arg("conf"), nb::arg("dt"),
+           nb::arg("daqp"), nb::arg("dq"), nb::arg("rank_tolerance"))
+      .def_prop_ro("step_end", &StackKernel::step_end)
       .def_prop_ro("writes_bounds", &StackKernel::writes_bounds);
 }

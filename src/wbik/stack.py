@@ -22,9 +22,11 @@ import numpy as np
 
 from . import kernel
 from .configuration import Configuration
-from .constraints.contact import Contact, StepEndCheck
+from .constraints.contact import DRIFT_CAP, JLOG_IDENTITY, Contact, StepEndCheck
+from .constraints.support import SupportPolygon
 from .errors import UnknownNameError, WbikError, number
 from .qp import INF, QP, ConstraintRows
+from .solvers.nullspace import RANK_TOLERANCE
 from .tasks.base import Task, check_unique_names
 
 
@@ -101,10 +103,20 @@ class Stack:
         self._python_dense = [d for d in self._dense if d[0].name not in self.compiled]
         self._python_diagonal = [d for d in self._diagonal if d[0].name not in self.compiled]
         self._python_bounds = self._kernel is None or not self._kernel.writes_bounds
-        # the kernel writes every task and the box, and there are no general rows: a weighted
-        # solver may build and solve a tick in one kernel call (solve_compiled)
+        # the kernel writes every task and the box: a weighted solver may build and solve a
+        # tick in one kernel call, given the general rows (solve_compiled)
         self.one_call = not (self._python_bounds or self._python_dense
-                             or self._python_diagonal or self.has_rows)
+                             or self._python_diagonal)
+        # ... and, when every row comes from contacts and support polygons, the kernel writes
+        # those too, as long as no contact switches (the key: their versions)
+        self._bindable = self.one_call and self.has_rows and all(
+            type(c) in (Contact, SupportPolygon) and c._compiled
+            for c in self._inequality + self._equality)
+        self._versioned = list(dict.fromkeys(
+            contacts + [x for c in self._inequality if type(c) is SupportPolygon
+                        for x in c.contacts]))
+        self._bound_key = None  # the versions the kernel's rows were bound for
+        self._step_end_worst = None  # the kernel's step-end error of this tick, if it has it
 
     @property
     def priorities(self) -> list[int]:
@@ -206,7 +218,7 @@ class Stack:
         if fraction < 1.0:
             dq = dq * fraction
         if self._step_end is not None:
-            dq = self._step_end.project(conf, dq, lb, ub)
+            dq = self._step_end.project(conf, dq, lb, ub, self._step_end_worst)
         return dq, fraction
 
     def check_robot(self, robot) -> None:
@@ -221,14 +233,57 @@ class Stack:
 
     def solve_compiled(self, conf: Configuration, dt: float, daqp, dq: np.ndarray) -> int:
         """Build the QP and solve it with ``daqp`` (``kernel.compiled_daqp``) in one kernel
-        call, when ``one_call``: daqp's exitflag (> 0: the step, clipped into the box, written
-        into dq), or 0 when its solution was not finite. ``qp`` holds the tick's QP after."""
+        call, when ``one_call``, under the general rows as DaqpBackend would (the equalities
+        eliminated first): daqp's exitflag (> 0: the step, clipped into the box, written into
+        dq), or 0 when its solution was not finite. ``qp`` holds the tick's QP after, its
+        rows included, for a caller that must solve it otherwise (elastic mode)."""
         if conf.robot is not self._robot:
             self.check_robot(conf.robot)
         self._dt = dt
         if dt != self._rate_dt:
             self._rates(conf, dt)
-        return self._kernel.solve(conf, dt, daqp, dq)
+        self._step_end_worst = None
+        if self._bindable:
+            for c in self._versioned:  # a contact that just started holds its pose first
+                c.sync(conf)
+            key = tuple([c.version for c in self._versioned])
+            if key == self._bound_key:  # the same rows as bound: the kernel writes them
+                flag = self._kernel.solve_bound_rows(conf, dt, daqp, dq, RANK_TOLERANCE)
+                self._step_end_worst = self._kernel.step_end
+                return flag
+        rows = self.qp.constraints = self.constraint_rows(conf, dt)
+        if rows is None:
+            return self._kernel.solve(conf, dt, daqp, dq)
+        if self._bindable:
+            self._bind_rows(rows, key)
+        return self._kernel.solve_rows(conf, dt, daqp, dq, *rows.stacked, len(rows.C),
+                                       RANK_TOLERANCE)
+
+    def _bind_rows(self, rows: ConstraintRows, key: tuple) -> None:
+        """Let the kernel write the rows of this layout itself from the next tick on (until
+        a contact switches): each contact's and polygon's place in the row buffers. The
+        polygons keep their rows in those buffers (``SupportPolygon.active_rows`` reads
+        them)."""
+        A, lower, upper = rows.stacked
+        polygons, polygon_rows, start = [], [], 0
+        for c in self._inequality:
+            k = len(c.offsets)
+            c._rows, c._lower, c._upper = A[start:start + k], lower[start:start + k], \
+                upper[start:start + k]
+            polygons.append(c)
+            polygon_rows.append(start)
+            start += k
+        contacts, contact_rows = [], []
+        for c in self._equality:
+            if c.active:
+                contacts.append(c)
+                contact_rows.append(start)
+                start += c.dim
+        step = self._step_end
+        self._kernel.bind_rows(A, lower, upper, len(rows.C), contacts, contact_rows, polygons,
+                               polygon_rows, JLOG_IDENTITY, DRIFT_CAP,
+                               None if step is None else step.scratch_data)
+        self._bound_key = key
 
     def build(self, conf: Configuration, dt: float) -> QP:
         """Evaluate all tasks and constraints at conf (already updated) into the QP."""

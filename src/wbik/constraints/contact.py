@@ -146,6 +146,8 @@ class Contact:
 
     def update(self, t: float) -> None:
         """Switch to the phase covering a tick that ends at t (none: the contact is off)."""
+        if self._phase is not None and self.phases[self._phase].covers(t):
+            return  # (most ticks: the same phase)
         phase = next((k for k, p in enumerate(self.phases) if p.covers(t)), None)
         if phase != self._phase:
             self._phase, self.version = phase, self.version + 1
@@ -331,15 +333,25 @@ class StepEndCheck:
                 worst = max(worst, np.abs(placement.translation - c.pose.translation).max())
         return worst
 
+    @property
+    def scratch_data(self):
+        """The pin.Data the check's forward kinematics pass writes into."""
+        return self._trial.data
+
     def project(self, conf: Configuration, dq: np.ndarray, lb: np.ndarray,
-                ub: np.ndarray) -> np.ndarray:
+                ub: np.ndarray, worst: float | None = None) -> np.ndarray:
         """dq, or the step corrected so that every holding contact ends on its pose (the
-        correction is kept inside the box [lb, ub])."""
+        correction is kept inside the box [lb, ub]). worst: how far the holding contacts
+        end off their poses after dq, when the compiled kernel measured it already."""
         holding = [c for c in self.contacts if c.active and c.pose is not None]
         if not holding:
             return dq
         model, trial = self.model, self._trial
-        if self._compiled:  # (the kernel integrates on its side)
+        if worst is not None:
+            if worst <= PROJECTION_TOLERANCE:
+                return dq
+            q_end = pin.integrate(model, conf.q, dq)
+        elif self._compiled:  # (the kernel integrates on its side)
             worst = kernel.compiled.step_end_error(model, trial.data, conf.q, dq,
                                                    [c.frame_id for c in holding],
                                                    [c.pose for c in holding],

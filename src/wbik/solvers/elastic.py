@@ -35,13 +35,18 @@ def _call(solve, *args):
 
 
 def solve_constrained(backend, H, g, lb, ub, rows: ConstraintRows | None = None,
-                      E: np.ndarray | None = None, f: np.ndarray | None = None):
+                      E: np.ndarray | None = None, f: np.ndarray | None = None,
+                      stated: bool = True):
     """(x, relaxed): x minimises the QP under the box, the rows and the hard equalities
     ``E x = f``, or, when that fails, the elastic problem; None if even that fails.
-    ``relaxed`` maps the label of every row that x violates to the violation."""
+    ``relaxed`` maps the label of every row that x violates to the violation.
+    stated=False: the QP as stated failed already (the compiled kernel tried it): the
+    elastic problem straight away."""
     if rows is None:
         return _call(backend.solve, H, g, lb, ub, None, None, None, E, f), {}
-    if E is None and rows.stacked is not None and hasattr(backend, "solve_stacked"):
+    if not stated:
+        x = None
+    elif E is None and rows.stacked is not None and hasattr(backend, "solve_stacked"):
         x = _call(backend.solve_stacked, H, g, lb, ub, len(rows.C), *rows.stacked)
     else:
         C, l, u, E_all, f_all = _stacked(rows, E, f)

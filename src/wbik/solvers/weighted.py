@@ -58,13 +58,17 @@ class WeightedSolver:
         t0 = time.perf_counter()
         report, nv = self.report, self.stack.nv
         dq = np.empty(nv)
-        relaxed, rows = {}, None
+        relaxed, solved = {}, False
         if self._one_call is not None:  # build, solve and clip in one kernel call
             flag = self.stack.solve_compiled(conf, dt, self._one_call, dq)
+            qp = self.stack.qp
             ok, status = flag > 0, "failed" if flag < 0 else "failed: non-finite"
+            # rows that could not all hold (flag < 0): solved again below, relaxed
+            solved = ok or flag == 0 or qp.constraints is None
         else:
             qp = self.stack.build(conf, dt)
-            rows = qp.constraints
+        rows = qp.constraints
+        if not solved:
             if rows is None:  # the box only: the hot path of most stacks
                 try:
                     x = self.backend.solve(qp.H, qp.g, qp.lb, qp.ub)
@@ -72,8 +76,9 @@ class WeightedSolver:
                     x, status = None, f"failed: {exc}"
                 else:
                     status = "failed"
-            else:
-                x, relaxed = solve_constrained(self.backend, qp.H, qp.g, qp.lb, qp.ub, rows)
+            else:  # (the QP as stated was tried already if the kernel solved it)
+                x, relaxed = solve_constrained(self.backend, qp.H, qp.g, qp.lb, qp.ub, rows,
+                                               stated=self._one_call is None)
                 status = "failed: infeasible hard constraints"
             # Solver tolerances let x creep ~1e-6 past a bound: project onto the box.
             ok = x is not None and self._clip(x, qp.lb, qp.ub, dq)
