@@ -305,6 +305,7 @@ def cost_split(name: str, backend: str, ticks: int, warmup: int) -> dict:
     scene._broad = _TimedBroadPhase(scene._broad)
     avoid.rows = _Timed(avoid.rows)
     build = stack.build = _Timed(stack.build)
+    one_call = stack.solve_compiled = _Timed(stack.solve_compiled)
     qp = solver.backend.solve = _Timed(solver.backend.solve)
     step = stack.finish_step = _Timed(stack.finish_step)
     pair_d = scene.pair_distances = _Timed(scene.pair_distances)
@@ -329,12 +330,16 @@ def cost_split(name: str, backend: str, ticks: int, warmup: int) -> dict:
         "  distance Jacobian rows (_assemble)": us(assemble),
         # (distances' cached calls from limit_step are counted in distances: ~1 us)
         "collision rows() beyond distances": us(avoid.rows.total - d_total),
-        "stack.build without collision rows": us(build.total - avoid.rows.total),
-        "QP solve (backend.solve, all calls)": us(qp.total),
+        # the kernel's one call (Stack.solve_compiled) builds and solves; else build, then QP
+        "build + QP w/o collision rows": us(build.total + one_call.total
+                                            - avoid.rows.total),
+        "  one-call ticks (build + QP)": one_call.calls / ticks,
+        "QP solve apart (backend.solve)": us(qp.total),
         "  QP calls per tick": qp.calls / ticks,
         "step check (finish_step)": us(step.total),
         "  of which pair_distances": us(pair_d.total),
-        "rest (integrate, targets, report)": us(total - build.total - qp.total - step.total),
+        "rest (integrate, targets, report)": us(total - build.total - one_call.total
+                                                - qp.total - step.total),
         "pairs within d_i per tick (mean)": float(np.mean(rows_in_d)) if rows_in_d else 0.0,
     }
 
