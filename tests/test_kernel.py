@@ -485,6 +485,56 @@ def test_contact_and_polygon_rows_written_by_the_kernel_give_the_same_run(monkey
     assert np.abs(one[-1] - one[0]).max() > 0.05  # (the robot moved)
 
 
+def _hierarchy_run(robot, compiled: bool, reach: float, ticks: int = 40):
+    """TALOS on its two soles (hard contacts) with three levels, CoM, right hand, posture:
+    (q per tick, levels() of the last tick, relaxed ticks). The hand's target is ``reach``
+    m ahead; a foot contact placed 0.5 m up cannot hold. compiled=False: the levels solved
+    in Python."""
+    left = (0.0, None, None) if reach < 1 else (0.0, None, [0.0, 0.1, 0.5])
+    feet = [wbik.Contact(robot, "left_sole_link", phases=[left]),
+            wbik.Contact(robot, "right_sole_link")]
+    hand = wbik.FrameTask(robot, "gripper_right_base_link", 10.0, 0.0, priority=1)
+    tasks = [wbik.ComTask(robot, 1.0, axes="xy"), hand,
+             wbik.PostureTask(robot, 1e-2, priority=2)]
+    stack = wbik.Stack(robot.nv, tasks, [wbik.ConfigurationLimit(robot),
+                                         wbik.VelocityLimit(robot), *feet])
+    solver = wbik.HierarchicalSolver(stack)
+    assert solver._compiled is not None
+    if not compiled:
+        solver._compiled = None
+    conf = wbik.Configuration(robot)
+    for t in tasks:
+        t.set_target_from_configuration(conf)
+    start = hand.target.translation.copy()
+    out, relaxed = [], 0
+    for k in range(ticks):
+        hand.set_target(pin.SE3(hand.target.rotation, start + [min(k * 0.01, reach), 0, 0]))
+        conf.integrate(solver.solve(conf, 0.01))
+        assert solver.report.ok
+        relaxed += bool(solver.report.relaxed)
+        out.append(conf.q.copy())
+    return np.array(out), solver.levels(), relaxed
+
+
+@needs_kernel
+def test_the_hierarchy_in_one_kernel_call_matches_its_python_levels(monkeypatch, robots):
+    """Three levels under two hard contacts: one kernel call per tick, the same run and
+    level reports as the levels solved in Python; a contact that cannot hold makes the call
+    fail, and the Python levels relax it, as without the kernel call."""
+    monkeypatch.setenv("WBIK_KERNEL", "1")
+    robot = robots("talos")
+    (one, levels, relaxed), (apart, levels_apart, _) = (_hierarchy_run(robot, c, 0.3)
+                                                        for c in (True, False))
+    assert relaxed == 0 and np.abs(one - apart).max() < 1e-10
+    assert np.abs(one[-1] - one[0]).max() > 0.05  # (the robot moved)
+    for a, b in zip(levels, levels_apart, strict=True):
+        assert a.status == b.status == "solved" and abs(a.residual - b.residual) < 1e-10
+        assert a.slack < 1e-9 and b.slack < 1e-9
+    (one, _, relaxed), (apart, _, relaxed_apart) = (_hierarchy_run(robot, c, 2.0, 5)
+                                                    for c in (True, False))
+    assert relaxed == relaxed_apart == 5 and np.abs(one - apart).max() < 1e-10
+
+
 CLOSED_FORMS = [("ur5", "tool0", None), ("kinova", "j2s6s200_end_effector", None),
                 ("panda", "panda_hand", {"panda_joint7": 0.3})]
 

@@ -272,6 +272,31 @@ class Daqp {
     return flag;
   }
 
+  // x minimising 1/2 x'Hx + g'x under lb <= x <= ub and lower <= rows x <= upper (row-major,
+  // m x n; the first mi rows inequalities, the others equalities, lower = upper) as
+  // DaqpBackend.solve_stacked solves it: the equalities eliminated first (reduce), else
+  // (dependent rows, a failed reduced QP) all rows to daqp, the equalities of sense 5.
+  // daqp's exitflag (> 0: x written).
+  int solve_rows(const double *H, const double *g, const double *lb, const double *ub,
+                 const double *rows, const double *lower, const double *upper, size_t n,
+                 size_t m, size_t mi, double rank_tolerance, double *x) {
+    int flag = NOT_REDUCED;
+    if (m > mi)
+      flag = reduce(H, g, lb, ub, rows, Eigen::Index(mi), lower, upper, rows + mi * n,
+                    Eigen::Index(m - mi), lower + mi, Eigen::Index(n), rank_tolerance, x);
+    if (flag > 0) return flag;
+    bounds_upper_.resize(n + m);  // the box as simple bounds, then the rows
+    bounds_lower_.resize(n + m);
+    std::copy_n(ub, n, bounds_upper_.begin());
+    std::copy_n(upper, m, bounds_upper_.begin() + n);
+    std::copy_n(lb, n, bounds_lower_.begin());
+    std::copy_n(lower, m, bounds_lower_.begin() + n);
+    rows_sense_.assign(n + m, 0);
+    std::fill(rows_sense_.begin() + n + mi, rows_sense_.end(), 5);
+    return solve(H, g, m ? rows : nullptr, bounds_upper_.data(), bounds_lower_.data(),
+                 rows_sense_.data(), int(n), int(n + m), int(n), x);
+  }
+
   // daqp's exitflag (> 0: solved, x written).
   int solve(const double *H, const double *g, const double *A, const double *upper,
             const double *lower, const int *sense, int n, int m, int ms, double *x) {
@@ -295,6 +320,8 @@ class Daqp {
   RowMatrix Hr_, A_;
   Eigen::VectorXd upper_, lower_, z_;
   std::vector<int> sense_;
+  std::vector<double> bounds_upper_, bounds_lower_;  // solve_rows': the box and the rows
+  std::vector<int> rows_sense_;
 };
 
 // A contact's residual to its held pose and its Jacobian (Contact.residual): a surface
@@ -560,6 +587,8 @@ class TaskRows {
 };
 
 class StackKernel : public TaskRows {
+  friend class Hierarchy;
+
  public:
   StackKernel(nb::object model, Buffer A, Buffer b, Buffer H, Buffer g, Values scale_rows,
               Values scale_b, Values h_diagonal, Buffer lb, Buffer ub, Values rate_lb,
@@ -820,29 +849,13 @@ class StackKernel : public TaskRows {
     }
   }
 
-  // daqp on the built QP and the rows (see solve_rows); the step clipped into dq.
+  // daqp on the built QP and the rows (Daqp.solve_rows); the step clipped into dq.
   int solve_built(Daqp &daqp, const double *rows, const double *lower, const double *upper,
                   size_t m, size_t mi, double rank_tolerance, double *dq) {
     const size_t n = size_t(nv_);
     x_.resize(n);
-    int flag = Daqp::NOT_REDUCED;
-    if (m > mi)
-      flag = daqp.reduce(H_buf_.data(), g_buf_.data(), lb_buf_.data(), ub_buf_.data(), rows,
-                         Eigen::Index(mi), lower, upper, rows + mi * n, Eigen::Index(m - mi),
-                         lower + mi, Eigen::Index(n), rank_tolerance, x_.data());
-    if (flag <= 0) {  // the QP as stated: the box as simple bounds, then the rows
-      bounds_upper_.resize(n + m);
-      bounds_lower_.resize(n + m);
-      std::copy_n(ub_buf_.data(), n, bounds_upper_.begin());
-      std::copy_n(upper, m, bounds_upper_.begin() + n);
-      std::copy_n(lb_buf_.data(), n, bounds_lower_.begin());
-      std::copy_n(lower, m, bounds_lower_.begin() + n);
-      rows_sense_.assign(n + m, 0);
-      std::fill(rows_sense_.begin() + n + mi, rows_sense_.end(), 5);
-      flag = daqp.solve(H_buf_.data(), g_buf_.data(), m ? rows : nullptr, bounds_upper_.data(),
-                        bounds_lower_.data(), rows_sense_.data(), int(n), int(n + m), int(n),
-                        x_.data());
-    }
+    const int flag = daqp.solve_rows(H_buf_.data(), g_buf_.data(), lb_buf_.data(), ub_buf_.data(),
+                                     rows, lower, upper, n, m, mi, rank_tolerance, x_.data());
     if (flag <= 0) return flag;
     return clip_into(x_.data(), lb_buf_.data(), ub_buf_.data(), dq, n) ? flag : 0;
   }
@@ -876,8 +889,6 @@ class StackKernel : public TaskRows {
   Eigen::VectorXd difference_;
   std::vector<double> x_;       // solve's scratch: daqp's solution
   std::vector<int> box_sense_;  // solve's: the box as inequalities
-  std::vector<double> bounds_upper_, bounds_lower_;  // solve_rows': the box and the rows
-  std::vector<int> rows_sense_;
   // bind_rows': the rows the kernel writes, their buffers, the step-end check
   std::vector<BoundContact> bound_;
   std::vector<BoundPolygon> bound_polygons_;
@@ -888,6 +899,119 @@ class StackKernel : public TaskRows {
   std::vector<Eigen::Index> step_frames_;
   std::vector<const pinocchio::SE3 *> step_poses_;
   std::vector<int> step_surface_;
+};
+
+// HierarchicalSolver's levels in one call (wbik/solvers/hierarchical.py gives the method,
+// which this mirrors): level k's QP (its StackKernel's H and g) under the box, the general
+// rows and, below the top, the equalities A_j dq = A_j dq_{k-1} of the levels j above (their
+// dense rows and their diagonal tasks' rows, the zero rows left out), conditioned by
+// H + rho E^T E and g - rho E^T f; each solved by Daqp.solve_rows.
+class Hierarchy {
+ public:
+  // levels: their StackKernels; diagonal_rows: each level's constant rows sqrt(W) I[selection]
+  // (k x nv); steps: (levels x nv), each level's solution after a solve.
+  Hierarchy(std::vector<nb::object> levels, std::vector<Values> diagonal_rows, Buffer lb,
+            Buffer ub, Buffer steps, double conditioning)
+      : levels_(levels), lb_(lb), ub_(ub), steps_(steps), conditioning_(conditioning) {
+    if (levels.empty() || diagonal_rows.size() != levels.size())
+      throw nb::value_error("Hierarchy: one diagonal-rows array per level");
+    for (nb::handle level : levels) kernels_.push_back(nb::cast<StackKernel *>(level));
+    nv_ = kernels_[0]->nv_;
+    for (size_t k = 0; k < levels.size(); ++k) {
+      const Values &d = diagonal_rows[k];
+      if (kernels_[k]->nv_ != nv_ || d.size() % size_t(nv_) != 0)
+        throw nb::value_error("Hierarchy: levels of different nv");
+      diagonal_.emplace_back(Eigen::Map<const RowMatrix>(d.data(), d.size() / nv_, nv_));
+    }
+    if (lb.size() != size_t(nv_) || ub.size() != size_t(nv_) ||
+        steps.size() != levels.size() * size_t(nv_))
+      throw nb::value_error("Hierarchy: buffers of inconsistent shapes");
+  }
+
+  // daqp's exitflag of the last level (> 0: every level solved, steps written), or that of
+  // the first level that failed (<= 0; 0 also for a solution that is not finite): the
+  // caller then solves the levels in Python (dropping a level, elastic mode).
+  int solve(nb::handle conf, double dt, Daqp &daqp, nb::object rows_obj, nb::object lower_obj,
+            nb::object upper_obj, size_t mi, double rank_tolerance) {
+    const Eigen::Index n = nv_;
+    size_t m = 0;
+    const double *rows = nullptr, *lower = nullptr, *upper = nullptr;
+    Values rows_v, lower_v, upper_v;
+    if (!rows_obj.is_none()) {
+      rows_v = nb::cast<Values>(rows_obj);
+      lower_v = nb::cast<Values>(lower_obj);
+      upper_v = nb::cast<Values>(upper_obj);
+      m = lower_v.size();
+      if (rows_v.size() != m * size_t(n) || upper_v.size() != m || mi > m)
+        throw nb::value_error("Hierarchy.solve: rows of inconsistent shapes");
+      rows = rows_v.data(), lower = lower_v.data(), upper = upper_v.data();
+    }
+    kept_.resize(0, n);
+    Eigen::VectorXd x(n);
+    int flag = 0;
+    for (size_t k = 0; k < kernels_.size(); ++k) {
+      StackKernel &level = *kernels_[k];
+      level.build(conf, dt);
+      Eigen::Map<const RowMatrix> H(level.H_buf_.data(), n, n);
+      Eigen::Map<const Eigen::VectorXd> g(level.g_buf_.data(), n);
+      const Eigen::Index mk = kept_.rows();
+      if (mk == 0) {
+        flag = daqp.solve_rows(H.data(), g.data(), lb_.data(), ub_.data(), rows, lower, upper,
+                               size_t(n), m, mi, rank_tolerance, x.data());
+      } else {
+        f_.noalias() = kept_ * x;  // (x: the level above's solution)
+        H_ = H;
+        H_.noalias() += conditioning_ * kept_.transpose() * kept_;
+        g_ = g;
+        g_.noalias() -= conditioning_ * kept_.transpose() * f_;
+        // the rows: the inequalities, the general equalities, then the levels' above
+        const size_t mr = m + size_t(mk);
+        R_.resize(Eigen::Index(mr), n);
+        lower_.resize(Eigen::Index(mr));
+        upper_.resize(Eigen::Index(mr));
+        if (m) {
+          R_.topRows(Eigen::Index(m)) = Eigen::Map<const RowMatrix>(rows, Eigen::Index(m), n);
+          lower_.head(Eigen::Index(m)) = Eigen::Map<const Eigen::VectorXd>(lower, Eigen::Index(m));
+          upper_.head(Eigen::Index(m)) = Eigen::Map<const Eigen::VectorXd>(upper, Eigen::Index(m));
+        }
+        R_.bottomRows(mk) = kept_;
+        lower_.tail(mk) = f_;
+        upper_.tail(mk) = f_;
+        flag = daqp.solve_rows(H_.data(), g_.data(), lb_.data(), ub_.data(), R_.data(),
+                               lower_.data(), upper_.data(), size_t(n), mr, mi, rank_tolerance,
+                               x.data());
+      }
+      if (flag <= 0) return flag;
+      if (!std::isfinite(x.sum())) return 0;
+      Eigen::Map<Eigen::VectorXd>(steps_.data() + k * size_t(n), n) = x;
+      if (k + 1 < kernels_.size()) keep(level, diagonal_[k]);
+    }
+    return flag;
+  }
+
+ private:
+  // kept_ gains the level's dense rows and its diagonal rows, the zero rows left out.
+  void keep(const StackKernel &level, const RowMatrix &diagonal) {
+    const Eigen::Map<const RowMatrix> A(level.A_buf_.data(), level.m_, nv_);
+    Eigen::Index r = kept_.rows();
+    kept_.conservativeResize(r + A.rows() + diagonal.rows(), nv_);
+    auto append = [&](const auto &M) {
+      for (Eigen::Index i = 0; i < M.rows(); ++i)
+        if ((M.row(i).array() != 0.0).any()) kept_.row(r++) = M.row(i);
+    };
+    append(A);
+    append(diagonal);
+    kept_.conservativeResize(r, nv_);
+  }
+
+  std::vector<nb::object> levels_;  // (kept alive)
+  std::vector<StackKernel *> kernels_;
+  std::vector<RowMatrix> diagonal_;
+  Buffer lb_, ub_, steps_;
+  double conditioning_;
+  Eigen::Index nv_;
+  RowMatrix kept_, H_, R_;
+  Eigen::VectorXd g_, f_, lower_, upper_;
 };
 
 // q (+) v on the manifold, each limited joint kept no further outside its range than it was
@@ -1451,6 +1575,13 @@ NB_MODULE(_kernel, m) {
       .def("reduced", &Daqp::reduced, nb::arg("H"), nb::arg("g"), nb::arg("lb"), nb::arg("ub"),
            nb::arg("C"), nb::arg("l"), nb::arg("u"), nb::arg("E"), nb::arg("f"),
            nb::arg("rank_tolerance"));
+  nb::class_<Hierarchy>(m, "Hierarchy")
+      .def(nb::init<std::vector<nb::object>, std::vector<Values>, Buffer, Buffer, Buffer, double>(),
+           nb::arg("levels"), nb::arg("diagonal_rows"), nb::arg("lb"), nb::arg("ub"),
+           nb::arg("steps"), nb::arg("conditioning"))
+      .def("solve", &Hierarchy::solve, nb::arg("conf"), nb::arg("dt"), nb::arg("daqp"),
+           nb::arg("rows").none(), nb::arg("lower").none(), nb::arg("upper").none(),
+           nb::arg("mi"), nb::arg("rank_tolerance"));
   nb::class_<Integrator>(m, "Integrator")
       .def(nb::init<nb::object, nb::object, std::vector<Eigen::Index>, Values, Values,
                     std::vector<Eigen::Index>>(),

@@ -21,10 +21,12 @@ import time
 import numpy as np
 import scipy.linalg
 
+from .. import kernel
 from ..configuration import Configuration
 from ..stack import Stack
 from .backends import make_backend
 from .elastic import finite, relax_to, solve_constrained
+from .nullspace import RANK_TOLERANCE
 from .report import LevelReport, StepReport, active_bounds
 from .weighted import DEFAULT_BACKEND, check_dt
 
@@ -69,6 +71,18 @@ class HierarchicalSolver:
         self._lb, self._ub = np.zeros(stack.nv), np.zeros(stack.nv)
         self._dq = np.zeros(stack.nv)
         self._trace = []  # per level: (status, step after the level)
+        # The compiled kernel solves the levels in one call when it builds every level's
+        # tasks and daqp is its back end; the levels in Python when that call fails.
+        self._daqp = getattr(self.backend, "compiled", None)
+        self._compiled = None
+        if self._daqp is not None and all(
+                s._kernel is not None and not (s._python_dense or s._python_diagonal)
+                for s in self.level_stacks):
+            self._steps = np.zeros((len(self.level_stacks), stack.nv))
+            self._compiled = kernel.compiled.Hierarchy(
+                [s._kernel for s in self.level_stacks],
+                [s._diagonal_rows for s in self.level_stacks], self._lb, self._ub,
+                self._steps, EQUALITY_CONDITIONING)
 
     def _solve_level(self, qp, rows, E, dq):
         """(step, relaxed rows) of the level QP under the box, the constraint rows and
@@ -116,13 +130,31 @@ class HierarchicalSolver:
                 kept.append(A[np.any(A != 0, axis=1)])  # zero rows (weight 0) constrain nothing
         return dq, relaxed
 
+    def _solve_compiled(self, conf, dt, rows) -> bool:
+        """Every level solved in one kernel call (``_steps``, ``_trace``); False if one
+        failed, for the Python levels to solve it again (dropping a level, elastic mode)."""
+        for level in self.level_stacks:
+            if conf.robot is not level._robot:
+                level.check_robot(conf.robot)
+            level._dt = dt  # (least_squares reads it)
+        stacked = (None, None, None) if rows is None else rows.stacked
+        flag = self._compiled.solve(conf, dt, self._daqp, *stacked,
+                                    0 if rows is None else len(rows.C), RANK_TOLERANCE)
+        if flag <= 0:
+            return False
+        self._trace = [("solved", x, {}) for x in self._steps.copy()]
+        return True
+
     def solve(self, conf: Configuration, dt: float) -> np.ndarray:
         check_dt(dt)
         t0 = time.perf_counter()
         self.stack.bounds(conf, dt, self._lb, self._ub)
         rows = self.stack.constraint_rows(conf, dt)
         report = self.report
-        dq, relaxed = self._solve_levels(conf, dt, rows)
+        if self._compiled is None or not self._solve_compiled(conf, dt, rows):
+            dq, relaxed = self._solve_levels(conf, dt, rows)
+        else:
+            dq, relaxed = self._steps[-1], {}
         report.relaxed = relaxed
         if dq is not None:
             self._dq = np.minimum(np.maximum(dq, self._lb), self._ub)
