@@ -441,11 +441,12 @@ def test_a_weighted_tick_is_one_kernel_call_where_the_stack_allows_it(monkeypatc
     assert wbik.WeightedSolver(stack, "proxsuite")._one_call is None
 
 
-def _balance_run(robot, one_call: bool, ticks: int = 60) -> np.ndarray:
+def _balance_run(robot, one_call: bool, ticks: int = 60, unreachable: bool = False):
     """TALOS reaching forward with the right hand on its two soles (the left lifts after
-    0.3 s) and the support polygon: the configurations of a run, one kernel call per tick
-    or built and solved apart."""
-    feet = [wbik.Contact(robot, "left_sole_link", phases=[(0.0, 0.3)]),
+    0.3 s; held 0.5 m up if ``unreachable``) and the support polygon: (q per tick, relaxed
+    ticks), one kernel call per tick or built and solved apart."""
+    left = (0.0, 0.3, [0.0, 0.1, 0.5] if unreachable else None)
+    feet = [wbik.Contact(robot, "left_sole_link", phases=[left]),
             wbik.Contact(robot, "right_sole_link")]
     hand = wbik.FrameTask(robot, "gripper_right_base_link", 10.0, 0.0)
     tasks = [hand, wbik.ComTask(robot, 1.0, axes="z"), wbik.PostureTask(robot, 1e-2)]
@@ -460,29 +461,34 @@ def _balance_run(robot, one_call: bool, ticks: int = 60) -> np.ndarray:
     for t in tasks:
         t.set_target_from_configuration(conf)
     start = hand.target.translation.copy()
-    out = []
+    out, relaxed = [], 0
     for k in range(ticks):
         t = (k + 1) * 0.01
         hand.set_target(pin.SE3(hand.target.rotation, start + [min(t, 0.4), -0.1 * t, 0.0]))
         for c in feet:
             c.update(t)
         conf.integrate(solver.solve(conf, 0.01))
-        assert solver.report.ok and not solver.report.relaxed
+        assert solver.report.ok
+        relaxed += bool(solver.report.relaxed)
         out.append(conf.q.copy())
     assert (stack._bound_key is not None) == one_call
-    return np.array(out)
+    return np.array(out), relaxed
 
 
 @needs_kernel
 def test_contact_and_polygon_rows_written_by_the_kernel_give_the_same_run(monkeypatch, robots):
     """Contacts and a support polygon: the kernel writes their rows itself each tick (bound
     once per layout, again when the left foot lifts) and checks the step's end, in the same
-    call as the build and the solve; the run is the one built and solved apart."""
+    call as the build and the solve; the run is the one built and solved apart, also when
+    a contact cannot hold (the kernel's solve fails, elastic mode relaxes it)."""
     monkeypatch.setenv("WBIK_KERNEL", "1")
     robot = robots("talos")
-    one, apart = _balance_run(robot, True), _balance_run(robot, False)
-    assert np.abs(one - apart).max() < 1e-12
+    (one, relaxed), (apart, _) = (_balance_run(robot, c) for c in (True, False))
+    assert relaxed == 0 and np.abs(one - apart).max() < 1e-12
     assert np.abs(one[-1] - one[0]).max() > 0.05  # (the robot moved)
+    (one, relaxed), (apart, relaxed_apart) = (_balance_run(robot, c, 10, True)
+                                              for c in (True, False))
+    assert relaxed == relaxed_apart == 10 and np.abs(one - apart).max() < 1e-12
 
 
 def _hierarchy_run(robot, compiled: bool, reach: float, ticks: int = 40):

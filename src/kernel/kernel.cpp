@@ -218,29 +218,37 @@ class Daqp {
     Eigen::VectorXd x0 = lu_.topRows(m).triangularView<Eigen::Upper>().transpose().solve(
         Eigen::Map<const Eigen::VectorXd>(f, m));
     L1T.solveInPlace(x0);
-    Z_.resize(s, k);  // x_S = [x_0; 0] + Z x_N
-    Z_.topRows(m) = -lu_.bottomRows(k).transpose();
-    L1T.solveInPlace(Z_.topRows(m));
-    Z_.bottomRows(k).setIdentity();
-    const Eigen::MatrixXd &Z = Z_;
-    const Eigen::MatrixXd H_SS = Hm(S_, S_), H_FS = Hm(F_, S_), C_S = Cm(Eigen::all, S_);
+    // x_B = x_0 + W x_N, i.e. x_S = [x_0; 0] + Z x_N with Z = [W; I]: each product with Z
+    // below is one with W plus the identity's columns (a third of the flops on TALOS's
+    // levels, s = 38, m = 15 or 27)
+    W_ = -lu_.bottomRows(k).transpose();
+    L1T.solveInPlace(W_);
+    H_SS_ = Hm(S_, S_);
+    H_FS_ = Hm(F_, S_);
+    C_S_ = Cm(Eigen::all, S_);
     const Eigen::Index nr = nf + k, rows = m + mc;
+    HZ_.noalias() = H_SS_.leftCols(m) * W_;  // H_SS Z
+    HZ_ += H_SS_.rightCols(k);
     Hr_.resize(nr, nr);
     Hr_.topLeftCorner(nf, nf) = Hm(F_, F_);
-    Hr_.topRightCorner(nf, k) = H_FS.lazyProduct(Z);
+    Hr_.topRightCorner(nf, k).noalias() = H_FS_.leftCols(m) * W_;
+    Hr_.topRightCorner(nf, k) += H_FS_.rightCols(k);
     Hr_.bottomLeftCorner(k, nf) = Hr_.topRightCorner(nf, k).transpose();
-    Hr_.bottomRightCorner(k, k) = Z.transpose().lazyProduct(H_SS.lazyProduct(Z));
+    Hr_.bottomRightCorner(k, k).noalias() = W_.transpose() * HZ_.topRows(m);
+    Hr_.bottomRightCorner(k, k) += HZ_.bottomRows(k);
     Eigen::VectorXd gr(nr), gS(s);
     for (Eigen::Index i = 0; i < s; ++i) gS[i] = g[S_[i]];
     for (Eigen::Index i = 0; i < nf; ++i) gr[i] = g[F_[i]];
-    gr.head(nf) += H_FS.leftCols(m).lazyProduct(x0);
-    gS += H_SS.leftCols(m).lazyProduct(x0);
-    gr.tail(k) = Z.transpose().lazyProduct(gS);
+    gr.head(nf).noalias() += H_FS_.leftCols(m) * x0;
+    gS.noalias() += H_SS_.leftCols(m) * x0;
+    gr.tail(k) = gS.tail(k);
+    gr.tail(k).noalias() += W_.transpose() * gS.head(m);
     A_.setZero(rows, nr);
-    A_.block(0, nf, m, k) = Z.topRows(m);
+    A_.block(0, nf, m, k) = W_;
     A_.block(m, 0, mc, nf) = Cm(Eigen::all, F_);
-    A_.block(m, nf, mc, k) = C_S.lazyProduct(Z);
-    const Eigen::VectorXd Cx0 = C_S.leftCols(m).lazyProduct(x0);
+    A_.block(m, nf, mc, k) = C_S_.rightCols(k);
+    A_.block(m, nf, mc, k).noalias() += C_S_.leftCols(m) * W_;
+    const Eigen::VectorXd Cx0 = C_S_.leftCols(m) * x0;
     upper_.resize(nr + rows);
     lower_.resize(nr + rows);
     for (Eigen::Index i = 0; i < nf; ++i) {
@@ -267,7 +275,7 @@ class Daqp {
     if (flag <= 0) return flag;
     for (Eigen::Index i = 0; i < nf; ++i) x[F_[i]] = z_[i];
     for (Eigen::Index i = 0; i < k; ++i) x[S_[m + i]] = z_[nf + i];
-    x0.noalias() += Z.topRows(m).lazyProduct(z_.tail(k));
+    x0.noalias() += W_ * z_.tail(k);
     for (Eigen::Index i = 0; i < m; ++i) x[S_[i]] = x0[i];
     return flag;
   }
@@ -316,7 +324,7 @@ class Daqp {
   std::vector<double> lam_;  // the multipliers (unused)
   // reduced's work: the involved and free coordinates, the LU, the reduced problem
   std::vector<Eigen::Index> S_, F_;
-  Eigen::MatrixXd lu_, Z_;
+  Eigen::MatrixXd lu_, W_, H_SS_, H_FS_, C_S_, HZ_;
   RowMatrix Hr_, A_;
   Eigen::VectorXd upper_, lower_, z_;
   std::vector<int> sense_;
@@ -632,6 +640,13 @@ class StackKernel : public TaskRows {
 
   bool writes_bounds() const { return bounds_; }
 
+  // The box alone at conf.q (when its limits were added), as build writes it.
+  void write_box(nb::handle conf) {
+    if (!bounds_) return;
+    Values q = values(conf.attr("q"), size_t(model_->nq), "q");
+    write_bounds(Eigen::Map<const Eigen::VectorXd>(q.data(), model_->nq));
+  }
+
   // A whole tick of a stack whose every task and box the kernel writes and which has no
   // general rows: build, daqp over the box, and the step clipped into the box (solver
   // tolerances let it creep ~1e-6 past a bound) into dq. daqp's exitflag (> 0: dq written),
@@ -909,10 +924,14 @@ class StackKernel : public TaskRows {
 class Hierarchy {
  public:
   // levels: their StackKernels; diagonal_rows: each level's constant rows sqrt(W) I[selection]
-  // (k x nv); steps: (levels x nv), each level's solution after a solve.
+  // (k x nv); steps: (levels x nv), each level's solution after a solve; box: None, or the
+  // StackKernel whose box (its lb and ub) each solve writes first.
   Hierarchy(std::vector<nb::object> levels, std::vector<Values> diagonal_rows, Buffer lb,
-            Buffer ub, Buffer steps, double conditioning)
-      : levels_(levels), lb_(lb), ub_(ub), steps_(steps), conditioning_(conditioning) {
+            Buffer ub, Buffer steps, double conditioning, nb::object box)
+      : levels_(levels), lb_(lb), ub_(ub), steps_(steps), conditioning_(conditioning),
+        box_obj_(box), box_(box.is_none() ? nullptr : nb::cast<StackKernel *>(box)) {
+    if (box_ && (box_->lb_buf_.data() != lb.data() || box_->ub_buf_.data() != ub.data()))
+      throw nb::value_error("Hierarchy: the box is written into the box kernel's buffers");
     if (levels.empty() || diagonal_rows.size() != levels.size())
       throw nb::value_error("Hierarchy: one diagonal-rows array per level");
     for (nb::handle level : levels) kernels_.push_back(nb::cast<StackKernel *>(level));
@@ -946,6 +965,7 @@ class Hierarchy {
         throw nb::value_error("Hierarchy.solve: rows of inconsistent shapes");
       rows = rows_v.data(), lower = lower_v.data(), upper = upper_v.data();
     }
+    if (box_) box_->write_box(conf);
     kept_.resize(0, n);
     Eigen::VectorXd x(n);
     int flag = 0;
@@ -1009,6 +1029,8 @@ class Hierarchy {
   std::vector<RowMatrix> diagonal_;
   Buffer lb_, ub_, steps_;
   double conditioning_;
+  nb::object box_obj_;  // (kept alive)
+  StackKernel *box_;
   Eigen::Index nv_;
   RowMatrix kept_, H_, R_;
   Eigen::VectorXd g_, f_, lower_, upper_;
@@ -1576,9 +1598,10 @@ NB_MODULE(_kernel, m) {
            nb::arg("C"), nb::arg("l"), nb::arg("u"), nb::arg("E"), nb::arg("f"),
            nb::arg("rank_tolerance"));
   nb::class_<Hierarchy>(m, "Hierarchy")
-      .def(nb::init<std::vector<nb::object>, std::vector<Values>, Buffer, Buffer, Buffer, double>(),
+      .def(nb::init<std::vector<nb::object>, std::vector<Values>, Buffer, Buffer, Buffer, double,
+                    nb::object>(),
            nb::arg("levels"), nb::arg("diagonal_rows"), nb::arg("lb"), nb::arg("ub"),
-           nb::arg("steps"), nb::arg("conditioning"))
+           nb::arg("steps"), nb::arg("conditioning"), nb::arg("box").none())
       .def("solve", &Hierarchy::solve, nb::arg("conf"), nb::arg("dt"), nb::arg("daqp"),
            nb::arg("rows").none(), nb::arg("lower").none(), nb::arg("upper").none(),
            nb::arg("mi"), nb::arg("rank_tolerance"));

@@ -249,7 +249,8 @@ class Stack:
             key = tuple([c.version for c in self._versioned])
             if key == self._bound_key:  # the same rows as bound: the kernel writes them
                 flag = self._kernel.solve_bound_rows(conf, dt, daqp, dq, RANK_TOLERANCE)
-                self._step_end_worst = self._kernel.step_end
+                if flag > 0:  # (else the step comes from elastic mode: checked in Python)
+                    self._step_end_worst = self._kernel.step_end
                 return flag
         rows = self.qp.constraints = self.constraint_rows(conf, dt)
         if rows is None:

@@ -70,19 +70,24 @@ class HierarchicalSolver:
         self.failures = 0
         self._lb, self._ub = np.zeros(stack.nv), np.zeros(stack.nv)
         self._dq = np.zeros(stack.nv)
-        self._trace = []  # per level: (status, step after the level)
+        self._trace = []  # per level: (status, step after the level); None: see _steps
+        self._dt = None  # the last dt checked
         # The compiled kernel solves the levels in one call when it builds every level's
-        # tasks and daqp is its back end; the levels in Python when that call fails.
+        # tasks and daqp is its back end (and writes the box, when it can: into the stack's
+        # buffers); the levels in Python when that call fails.
         self._daqp = getattr(self.backend, "compiled", None)
-        self._compiled = None
+        self._compiled = self._box = None
         if self._daqp is not None and all(
                 s._kernel is not None and not (s._python_dense or s._python_diagonal)
                 for s in self.level_stacks):
+            if not stack._python_bounds:
+                self._box = stack._kernel
+                self._lb, self._ub = stack.qp.lb, stack.qp.ub
             self._steps = np.zeros((len(self.level_stacks), stack.nv))
             self._compiled = kernel.compiled.Hierarchy(
                 [s._kernel for s in self.level_stacks],
                 [s._diagonal_rows for s in self.level_stacks], self._lb, self._ub,
-                self._steps, EQUALITY_CONDITIONING)
+                self._steps, EQUALITY_CONDITIONING, self._box)
 
     def _solve_level(self, qp, rows, E, dq):
         """(step, relaxed rows) of the level QP under the box, the constraint rows and
@@ -137,24 +142,32 @@ class HierarchicalSolver:
             if conf.robot is not level._robot:
                 level.check_robot(conf.robot)
             level._dt = dt  # (least_squares reads it)
+        stack = self.stack
+        if self._box is None:
+            stack.bounds(conf, dt, self._lb, self._ub)
+        elif dt != stack._rate_dt:  # (the kernel writes the box from the rate box)
+            stack._rates(conf, dt)
         stacked = (None, None, None) if rows is None else rows.stacked
         flag = self._compiled.solve(conf, dt, self._daqp, *stacked,
                                     0 if rows is None else len(rows.C), RANK_TOLERANCE)
         if flag <= 0:
             return False
-        self._trace = [("solved", x, {}) for x in self._steps.copy()]
+        self._trace = None  # (levels() reads the steps)
         return True
 
     def solve(self, conf: Configuration, dt: float) -> np.ndarray:
-        check_dt(dt)
+        if dt is not self._dt:  # (the same float object every tick: checked once)
+            check_dt(dt)
+            self._dt = dt
         t0 = time.perf_counter()
-        self.stack.bounds(conf, dt, self._lb, self._ub)
         rows = self.stack.constraint_rows(conf, dt)
         report = self.report
-        if self._compiled is None or not self._solve_compiled(conf, dt, rows):
-            dq, relaxed = self._solve_levels(conf, dt, rows)
-        else:
+        if self._compiled is not None and self._solve_compiled(conf, dt, rows):
             dq, relaxed = self._steps[-1], {}
+        else:
+            if self._compiled is None:  # (else the box is written already)
+                self.stack.bounds(conf, dt, self._lb, self._ub)
+            dq, relaxed = self._solve_levels(conf, dt, rows)
         report.relaxed = relaxed
         if dq is not None:
             self._dq = np.minimum(np.maximum(dq, self._lb), self._ub)
@@ -173,6 +186,8 @@ class HierarchicalSolver:
         """Per level of the last solve: residual at the returned step, bounds active at the
         level's own solution, slack (how much it moved the rows of the levels above: zero up
         to solver tolerance when the hierarchy holds), freedom left to it, status."""
+        if self._trace is None:  # the last solve was the kernel's: every level solved
+            self._trace = [("solved", x, {}) for x in self._steps.copy()]
         systems = [lvl.least_squares() for lvl in self.level_stacks]
         out, rank = [], 0
         for k, (p, (A, b)) in enumerate(zip(self.priorities, systems)):
