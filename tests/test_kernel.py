@@ -441,22 +441,26 @@ def test_a_weighted_tick_is_one_kernel_call_where_the_stack_allows_it(monkeypatc
     assert wbik.WeightedSolver(stack, "proxsuite")._one_call is None
 
 
-def _balance_run(robot, one_call: bool, ticks: int = 60, unreachable: bool = False):
-    """TALOS reaching forward with the right hand on its two soles (the left lifts after
-    0.3 s; held 0.5 m up if ``unreachable``) and the support polygon: (q per tick, relaxed
-    ticks), one kernel call per tick or built and solved apart."""
-    left = (0.0, 0.3, [0.0, 0.1, 0.5] if unreachable else None)
+def _talos_reach(robot, hierarchical: bool, one_call: bool, ticks: int = 40, lift=None,
+                 unreachable: bool = False):
+    """TALOS reaching forward with its right hand on two hard sole contacts (the left lets go
+    at ``lift`` s; held 0.5 m up if ``unreachable``): weighted with the support polygon, or
+    three levels (CoM, hand, posture). one_call=False: the tick built and solved apart (the
+    levels in Python). (q per tick, the solver, relaxed ticks)."""
+    left = (0.0, lift, [0.0, 0.1, 0.5] if unreachable else None)
     feet = [wbik.Contact(robot, "left_sole_link", phases=[left]),
             wbik.Contact(robot, "right_sole_link")]
-    hand = wbik.FrameTask(robot, "gripper_right_base_link", 10.0, 0.0)
-    tasks = [hand, wbik.ComTask(robot, 1.0, axes="z"), wbik.PostureTask(robot, 1e-2)]
+    hand = wbik.FrameTask(robot, "gripper_right_base_link", 10.0, 0.0, priority=1)
+    tasks = [wbik.ComTask(robot, 1.0, axes="xy" if hierarchical else "z"), hand,
+             wbik.PostureTask(robot, 1e-2, priority=2)]
+    polygon = [] if hierarchical else [wbik.SupportPolygon(feet)]
     stack = wbik.Stack(robot.nv, tasks, [wbik.ConfigurationLimit(robot),
-                                         wbik.VelocityLimit(robot), *feet,
-                                         wbik.SupportPolygon(feet)])
-    solver = wbik.WeightedSolver(stack)
-    assert stack._bindable and solver._one_call is not None
+                                         wbik.VelocityLimit(robot), *feet, *polygon])
+    solver = (wbik.HierarchicalSolver if hierarchical else wbik.WeightedSolver)(stack)
+    switch = "_compiled" if hierarchical else "_one_call"
+    assert getattr(solver, switch) is not None and (hierarchical or stack._bindable)
     if not one_call:
-        solver._one_call = None
+        setattr(solver, switch, None)
     conf = wbik.Configuration(robot)
     for t in tasks:
         t.set_target_from_configuration(conf)
@@ -471,8 +475,8 @@ def _balance_run(robot, one_call: bool, ticks: int = 60, unreachable: bool = Fal
         assert solver.report.ok
         relaxed += bool(solver.report.relaxed)
         out.append(conf.q.copy())
-    assert (stack._bound_key is not None) == one_call
-    return np.array(out), relaxed
+    assert hierarchical or (stack._bound_key is not None) == one_call
+    return np.array(out), solver, relaxed
 
 
 @needs_kernel
@@ -483,43 +487,13 @@ def test_contact_and_polygon_rows_written_by_the_kernel_give_the_same_run(monkey
     a contact cannot hold (the kernel's solve fails, elastic mode relaxes it)."""
     monkeypatch.setenv("WBIK_KERNEL", "1")
     robot = robots("talos")
-    (one, relaxed), (apart, _) = (_balance_run(robot, c) for c in (True, False))
+    (one, _, relaxed), (apart, _, _) = (_talos_reach(robot, False, c, 60, 0.3)
+                                        for c in (True, False))
     assert relaxed == 0 and np.abs(one - apart).max() < 1e-12
     assert np.abs(one[-1] - one[0]).max() > 0.05  # (the robot moved)
-    (one, relaxed), (apart, relaxed_apart) = (_balance_run(robot, c, 10, True)
-                                              for c in (True, False))
+    (one, _, relaxed), (apart, _, relaxed_apart) = (
+        _talos_reach(robot, False, c, 10, 0.3, unreachable=True) for c in (True, False))
     assert relaxed == relaxed_apart == 10 and np.abs(one - apart).max() < 1e-12
-
-
-def _hierarchy_run(robot, compiled: bool, reach: float, ticks: int = 40):
-    """TALOS on its two soles (hard contacts) with three levels, CoM, right hand, posture:
-    (q per tick, levels() of the last tick, relaxed ticks). The hand's target is ``reach``
-    m ahead; a foot contact placed 0.5 m up cannot hold. compiled=False: the levels solved
-    in Python."""
-    left = (0.0, None, None) if reach < 1 else (0.0, None, [0.0, 0.1, 0.5])
-    feet = [wbik.Contact(robot, "left_sole_link", phases=[left]),
-            wbik.Contact(robot, "right_sole_link")]
-    hand = wbik.FrameTask(robot, "gripper_right_base_link", 10.0, 0.0, priority=1)
-    tasks = [wbik.ComTask(robot, 1.0, axes="xy"), hand,
-             wbik.PostureTask(robot, 1e-2, priority=2)]
-    stack = wbik.Stack(robot.nv, tasks, [wbik.ConfigurationLimit(robot),
-                                         wbik.VelocityLimit(robot), *feet])
-    solver = wbik.HierarchicalSolver(stack)
-    assert solver._compiled is not None
-    if not compiled:
-        solver._compiled = None
-    conf = wbik.Configuration(robot)
-    for t in tasks:
-        t.set_target_from_configuration(conf)
-    start = hand.target.translation.copy()
-    out, relaxed = [], 0
-    for k in range(ticks):
-        hand.set_target(pin.SE3(hand.target.rotation, start + [min(k * 0.01, reach), 0, 0]))
-        conf.integrate(solver.solve(conf, 0.01))
-        assert solver.report.ok
-        relaxed += bool(solver.report.relaxed)
-        out.append(conf.q.copy())
-    return np.array(out), solver.levels(), relaxed
 
 
 @needs_kernel
@@ -529,15 +503,15 @@ def test_the_hierarchy_in_one_kernel_call_matches_its_python_levels(monkeypatch,
     fail, and the Python levels relax it, as without the kernel call."""
     monkeypatch.setenv("WBIK_KERNEL", "1")
     robot = robots("talos")
-    (one, levels, relaxed), (apart, levels_apart, _) = (_hierarchy_run(robot, c, 0.3)
+    (one, solver, relaxed), (apart, solver_apart, _) = (_talos_reach(robot, True, c)
                                                         for c in (True, False))
     assert relaxed == 0 and np.abs(one - apart).max() < 1e-10
     assert np.abs(one[-1] - one[0]).max() > 0.05  # (the robot moved)
-    for a, b in zip(levels, levels_apart, strict=True):
+    for a, b in zip(solver.levels(), solver_apart.levels(), strict=True):
         assert a.status == b.status == "solved" and abs(a.residual - b.residual) < 1e-10
         assert a.slack < 1e-9 and b.slack < 1e-9
-    (one, _, relaxed), (apart, _, relaxed_apart) = (_hierarchy_run(robot, c, 2.0, 5)
-                                                    for c in (True, False))
+    (one, _, relaxed), (apart, _, relaxed_apart) = (
+        _talos_reach(robot, True, c, 5, unreachable=True) for c in (True, False))
     assert relaxed == relaxed_apart == 5 and np.abs(one - apart).max() < 1e-10
 
 
