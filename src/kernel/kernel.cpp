@@ -4,8 +4,10 @@
 // iterate of converged IK; Integrator steps a Configuration; the free functions serve
 // contacts, pose targets, the step's clip and the closed form's branches; CollisionNarrow
 // the narrow phase and distance rows of a CollisionScene; Daqp calls daqp's C solver (daqp_abi.h), which
-// StackKernel.solve uses for a whole tick in one call, and solves QPs with equality rows
-// eliminated first (Daqp.reduced).
+// StackKernel uses for a whole tick in one call (solve, solve_rows, solve_bound_rows: the
+// box, general rows, or contact and polygon rows it writes itself) and Hierarchy for all the
+// levels of a strict hierarchy, and solves QPs with equality rows eliminated first
+// (Daqp.reduce).
 //
 // The kernel works on the very pinocchio::Model and Data that wbik's Python side holds (taken
 // from Pinocchio's boost.python objects, never copied or rebuilt).
@@ -219,7 +221,7 @@ class Daqp {
         Eigen::Map<const Eigen::VectorXd>(f, m));
     L1T.solveInPlace(x0);
     // x_B = x_0 + W x_N, i.e. x_S = [x_0; 0] + Z x_N with Z = [W; I]: each product with Z
-    // below is one with W plus the identity's columns (a third of the flops on TALOS's
+    // below is one with W plus the identity's columns (less than half the flops on TALOS's
     // levels, s = 38, m = 15 or 27)
     W_ = -lu_.bottomRows(k).transpose();
     L1T.solveInPlace(W_);
