@@ -337,14 +337,14 @@ class Daqp {
 // A contact's residual to its held pose and its Jacobian (Contact.residual): a surface
 // contact e = log6(T*^-1 T_F) and J = Jlog6 J_F^local (J_F^local alone once |e| is below
 // jlog_identity, where Jlog6 = I to round-off); a point contact e = p_F - p* and J its world
-// Jacobian. Writes e (dim values) and J (dim x nv).
+// Jacobian. Writes e (dim values) and J (dim x nv); J6 is scratch (6 x nv).
 void contact_error(const Model &model, Data &data, pinocchio::FrameIndex f,
                    const pinocchio::SE3 &target, bool surface, double jlog_identity,
-                   double *J, double *out) {
+                   double *J, double *out, Data::Matrix6x &J6) {
   const Eigen::Index dim = surface ? 6 : 3;
   Eigen::Map<Eigen::VectorXd> e(out, dim);
   RowMap Jm(J, dim, model.nv);
-  Data::Matrix6x J6 = Data::Matrix6x::Zero(6, model.nv);
+  J6.setZero();  // (getFrameJacobian leaves the columns off the frame's chain as they are)
   if (surface) {
     const pinocchio::SE3 error = target.actInv(data.oMf[f]);
     e = pinocchio::log6(error).toVector();
@@ -372,8 +372,9 @@ void contact_error(nb::handle conf, Eigen::Index frame, nb::handle pose, bool su
   if (frame < 0 || frame >= Eigen::Index(model.nframes) || J.ndim() != 2 ||
       J.shape(0) != dim || J.shape(1) != size_t(model.nv))
     throw nb::value_error("contact_residual: frame or J of the wrong shape");
+  Data::Matrix6x J6(6, model.nv);
   contact_error(model, data, pinocchio::FrameIndex(frame), target, surface, jlog_identity,
-                J.data(), out);
+                J.data(), out, J6);
 }
 
 // f = -e, less the drift e - predicted when a prediction is held and every |drift| is below
@@ -656,13 +657,7 @@ class StackKernel : public TaskRows {
   int solve(nb::handle conf, double dt, Daqp &daqp, Buffer dq) {
     if (dq.size() != size_t(nv_)) throw nb::value_error("StackKernel.solve: dq of the wrong size");
     build(conf, dt);
-    x_.resize(size_t(nv_));
-    box_sense_.resize(size_t(nv_), 0);
-    const int n = int(nv_);
-    const int flag = daqp.solve(H_buf_.data(), g_buf_.data(), nullptr, ub_buf_.data(),
-                                lb_buf_.data(), box_sense_.data(), n, n, n, x_.data());
-    if (flag <= 0) return flag;
-    return clip_into(x_.data(), lb_buf_.data(), ub_buf_.data(), dq.data(), size_t(n)) ? flag : 0;
+    return solve_built(daqp, nullptr, nullptr, nullptr, 0, 0, 0.0, dq.data());
   }
 
   // The same for a stack with general rows lower <= rows x <= upper (row-major, m x nv),
@@ -694,6 +689,8 @@ class StackKernel : public TaskRows {
       throw nb::value_error("StackKernel.bind_rows: arrays of inconsistent shapes");
     bound_.clear();
     bound_polygons_.clear();
+    step_frames_.clear();
+    step_surface_.clear();
     for (size_t i = 0; i < contacts.size(); ++i) {
       nb::object c = contacts[i];
       const bool surface = nb::cast<int>(c.attr("dim")) == 6;
@@ -704,6 +701,8 @@ class StackKernel : public TaskRows {
         throw nb::value_error("StackKernel.bind_rows: a contact's rows out of range");
       check_frames(*model_, {frame});
       bound_.push_back({c, pinocchio::FrameIndex(frame), surface, row, predicted});
+      step_frames_.push_back(frame);
+      step_surface_.push_back(surface);
     }
     for (size_t i = 0; i < polygons.size(); ++i) {
       nb::object p = polygons[i];
@@ -734,12 +733,15 @@ class StackKernel : public TaskRows {
     if (dq.size() != n) throw nb::value_error("StackKernel.solve_bound_rows: dq of the wrong size");
     Data &data = use(conf);
     double *rows = rows_.data(), *lower = rows_lower_.data(), *upper = rows_upper_.data();
+    step_poses_.clear();
     for (BoundContact &c : bound_) {
       const auto &pose = wrapped<pinocchio::SE3>(c.contact.attr("pose"), "an SE3 pose");
+      step_poses_.push_back(&pose);
       const bool has_predicted = nb::cast<bool>(c.contact.attr("_has_predicted"));
       double e[6];
       const size_t dim = c.surface ? 6 : 3;
-      contact_error(*model_, data, c.frame, pose, c.surface, jlog_identity_, rows + c.row * n, e);
+      contact_error(*model_, data, c.frame, pose, c.surface, jlog_identity_, rows + c.row * n, e,
+                    J6_);
       contact_target(e, c.predicted.data(), has_predicted, drift_cap_, dim, lower + c.row);
       std::copy_n(lower + c.row, dim, upper + c.row);
       c.contact.attr("_has_predicted") = true;
@@ -755,14 +757,6 @@ class StackKernel : public TaskRows {
     const int flag = solve_built(daqp, rows, lower, upper, m, mi_, rank_tolerance, dq.data());
     if (flag > 0 && !step_data_.is_none() && !bound_.empty()) {
       Values q = values(conf.attr("q"), size_t(model_->nq), "q");
-      step_frames_.clear();
-      step_poses_.clear();
-      step_surface_.clear();
-      for (const BoundContact &c : bound_) {
-        step_frames_.push_back(Eigen::Index(c.frame));
-        step_poses_.push_back(&wrapped<pinocchio::SE3>(c.contact.attr("pose"), "an SE3 pose"));
-        step_surface_.push_back(c.surface);
-      }
       step_end_ = step_end_worst(*model_, wrapped<Data>(step_data_, "a pin.Data"), q.data(),
                                  dq.data(), step_frames_, step_poses_, step_surface_);
     }
@@ -905,7 +899,6 @@ class StackKernel : public TaskRows {
   bool bounds_ = false;
   Eigen::VectorXd difference_;
   std::vector<double> x_;       // solve's scratch: daqp's solution
-  std::vector<int> box_sense_;  // solve's: the box as inequalities
   // bind_rows': the rows the kernel writes, their buffers, the step-end check
   std::vector<BoundContact> bound_;
   std::vector<BoundPolygon> bound_polygons_;
@@ -913,9 +906,9 @@ class StackKernel : public TaskRows {
   size_t mi_ = 0;
   double jlog_identity_ = 0.0, drift_cap_ = 0.0, step_end_ = 0.0;
   nb::object step_data_;
-  std::vector<Eigen::Index> step_frames_;
-  std::vector<const pinocchio::SE3 *> step_poses_;
+  std::vector<Eigen::Index> step_frames_;  // the bound contacts' frames and kinds, ...
   std::vector<int> step_surface_;
+  std::vector<const pinocchio::SE3 *> step_poses_;  // ... and their poses this tick
 };
 
 // HierarchicalSolver's levels in one call (wbik/solvers/hierarchical.py gives the method,

@@ -217,8 +217,9 @@ class Stack:
                 fraction = min(fraction, c.limit_step(conf, dq))
         if fraction < 1.0:
             dq = dq * fraction
+        worst, self._step_end_worst = self._step_end_worst, None  # (this tick's only)
         if self._step_end is not None:
-            dq = self._step_end.project(conf, dq, lb, ub, self._step_end_worst)
+            dq = self._step_end.project(conf, dq, lb, ub, worst)
         return dq, fraction
 
     def check_robot(self, robot) -> None:
@@ -266,14 +267,12 @@ class Stack:
         polygons keep their rows in those buffers (``SupportPolygon.active_rows`` reads
         them)."""
         A, lower, upper = rows.stacked
-        polygons, polygon_rows, start = [], [], 0
-        for c in self._inequality:
-            k = len(c.offsets)
-            c._rows, c._lower, c._upper = A[start:start + k], lower[start:start + k], \
-                upper[start:start + k]
-            polygons.append(c)
+        polygon_rows, start = [], 0
+        for c in self._inequality:  # (support polygons only, when bindable)
+            end = start + len(c.offsets)
+            c.keep_rows_in(A[start:end], lower[start:end], upper[start:end])
             polygon_rows.append(start)
-            start += k
+            start = end
         contacts, contact_rows = [], []
         for c in self._equality:
             if c.active:
@@ -281,8 +280,8 @@ class Stack:
                 contact_rows.append(start)
                 start += c.dim
         step = self._step_end
-        self._kernel.bind_rows(A, lower, upper, len(rows.C), contacts, contact_rows, polygons,
-                               polygon_rows, JLOG_IDENTITY, DRIFT_CAP,
+        self._kernel.bind_rows(A, lower, upper, len(rows.C), contacts, contact_rows,
+                               self._inequality, polygon_rows, JLOG_IDENTITY, DRIFT_CAP,
                                None if step is None else step.scratch_data)
         self._bound_key = key
 

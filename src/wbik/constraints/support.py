@@ -115,6 +115,12 @@ class SupportPolygon:
             np.multiply(min(1.0, self.gain * dt), gap, out=self._upper)
         return self._rows, self._lower, self._upper
 
+    def keep_rows_in(self, C: np.ndarray, l: np.ndarray, u: np.ndarray) -> None:
+        """Keep the current edges' rows in these buffers (views on a Stack's rows, which the
+        compiled kernel writes each tick) until the edges change; they hold the rows now."""
+        C[:], l[:], u[:] = self._rows, self._lower, self._upper
+        self._rows, self._lower, self._upper = C, l, u
+
     def active_rows(self, dq: np.ndarray, tolerance: float = 1e-9) -> int:
         """How many of the last tick's rows the step dq holds at their bound."""
         if not len(self._upper):
