@@ -36,6 +36,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <memory>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -1487,7 +1488,56 @@ class CollisionNarrow {
     return result;
   }
 
+  // CollisionAvoidance.limit_step's rule (which see) in one call: the fraction f of the step
+  // dq from q such that q (+) f dq keeps each near pair (indices) above its floor, given its
+  // distance `start` at q: 1 when the full step does, else the fraction at which the worst
+  // pair's interpolated distance meets its floor, less a tenth, if that holds, else 0. The
+  // trial configurations' kinematics go into the kernel's own Data; the geometry placements
+  // and Coal's results are left at the last trial, as pair_distances leaves them.
+  double limit_step(Values q, Values dq, std::vector<Eigen::Index> pairs, Values start,
+                    Values floor) {
+    const size_t n = pairs.size();
+    if (q.size() != size_t(model_.nq) || dq.size() != size_t(model_.nv) || start.size() != n ||
+        floor.size() != n)
+      throw nb::value_error("CollisionNarrow.limit_step: arrays of inconsistent sizes");
+    for (Eigen::Index k : pairs) checked_pair(k);
+    const double *d0 = start.data(), *low = floor.data();
+    end_.resize(n);
+    distances_at(q, dq, 1.0, pairs);
+    bool holds = true;
+    double fraction = INFINITY;
+    for (size_t i = 0; i < n; ++i) {
+      if (!(end_[i] >= low[i])) holds = false;
+      if (end_[i] < low[i]) fraction = std::min(fraction, (d0[i] - low[i]) / (d0[i] - end_[i]));
+    }
+    if (holds) return 1.0;
+    fraction = 0.9 * fraction;  // (no falling pair, only NaN distances: infinity, refused below)
+    if (fraction > 0 && std::isfinite(fraction)) {
+      distances_at(q, dq, fraction, pairs);
+      for (size_t i = 0; i < n; ++i)
+        if (!(end_[i] >= low[i])) return 0.0;
+      return fraction;
+    }
+    return 0.0;
+  }
+
  private:
+  // end_ = the pairs' distances at q (+) fraction dq (the kinematics in trial_)
+  void distances_at(const Values &q, const Values &dq, double fraction,
+                    const std::vector<Eigen::Index> &pairs) {
+    const Eigen::Map<const Eigen::VectorXd> q0(q.data(), model_.nq), v(dq.data(), model_.nv);
+    trial_q_.resize(model_.nq);
+    if (fraction == 1.0)
+      pinocchio::integrate(model_, q0, v, trial_q_);
+    else
+      pinocchio::integrate(model_, q0, (fraction * v).eval(), trial_q_);
+    pinocchio::forwardKinematics(model_, *trial_, trial_q_);
+    pinocchio::updateGeometryPlacements(model_, *trial_, geometry_, gdata_);
+    for (size_t i = 0; i < pairs.size(); ++i)
+      end_[i] = pinocchio::computeDistance(geometry_, gdata_, pinocchio::PairIndex(pairs[i]))
+                    .min_distance;
+  }
+
   pinocchio::PairIndex checked_pair(Eigen::Index k) const {
     if (k < 0 || k >= Eigen::Index(geometry_.collisionPairs.size()))
       throw nb::value_error("CollisionNarrow: pair index out of range");
@@ -1529,6 +1579,9 @@ class CollisionNarrow {
   std::vector<double> floor_;   // per pair: a lower bound of its distance at placed_ (m)
   std::vector<Placed> placed_;  // per pair
   size_t skipped_ = 0;          // candidates of the last call left out by coherence
+  std::unique_ptr<Data> trial_ = std::make_unique<Data>(model_);  // limit_step's kinematics
+  Eigen::VectorXd trial_q_;
+  std::vector<double> end_;  // limit_step's distances at the trial configuration
 };
 
 // out = x clipped into [lb, ub]; false (out untouched) when x holds NaN or infinity.
@@ -1566,6 +1619,8 @@ NB_MODULE(_kernel, m) {
            nb::arg("below"))
       .def("pair_distances", &CollisionNarrow::pair_distances, nb::arg("data"),
            nb::arg("pairs"))
+      .def("limit_step", &CollisionNarrow::limit_step, nb::arg("q"), nb::arg("dq"),
+           nb::arg("pairs"), nb::arg("start"), nb::arg("floor"))
       .def_prop_ro("skipped", &CollisionNarrow::skipped);
   nb::class_<IKStep>(m, "IKStep")
       .def(nb::init<Values, std::vector<Eigen::Index>, Values, Values, double, double>(),

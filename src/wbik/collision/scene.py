@@ -217,6 +217,16 @@ class CollisionScene:
         pin.updateGeometryPlacements(self.model, conf.data, geometry, gdata)
         return np.array([distance(geometry, gdata, int(k)).min_distance for k in pairs])
 
+    def compiled_limit_step(self, conf: Configuration, dq: np.ndarray, pairs: np.ndarray,
+                            start: np.ndarray, floor: np.ndarray) -> float | None:
+        """``CollisionAvoidance.limit_step``'s fraction of dq for these near pairs (their
+        distances ``start`` at conf, their floors), its trial kinematics and distances in one
+        kernel call; None on the Python path."""
+        if self._compiled is None:
+            return None
+        self._cache_key = None  # the placements end at a trial configuration
+        return self._compiled.limit_step(conf.q, dq, pairs.tolist(), start, floor)
+
     def _narrow(self, conf, candidates, below) -> Distances:
         """Coal's distance for each candidate pair (placements up to date); those below
         ``below`` kept, with their rows."""

@@ -49,7 +49,7 @@ class CollisionAvoidance:
         if not (np.isfinite(gain) and gain > 0):
             raise WbikError(f"collision gain must be > 0 m/s, got {gain}")
         self.scene, self.gain, self.name = scene, float(gain), name
-        self.labels: list[str] = []
+        self._pairs = np.zeros(0, dtype=int)  # the last tick's rows' pairs
         self._checked_dt = None
         self._rows = np.zeros((0, scene.model.nv))
         self._lower = np.zeros(0)
@@ -86,8 +86,14 @@ class CollisionAvoidance:
                        np.where(D.d >= ds - STEP_TOLERANCE, 0.0, D.d - ds))
         self._rows = D.rows
         self._lower = dt * (D.approach - self.gain * gap / (di - aim))
-        self.labels = [scene.pair_names[k] for k in D.pair]
+        self._pairs = D.pair
         return self._rows, self._lower, np.full(len(D), INF)
+
+    @property
+    def labels(self) -> list[str]:
+        """The last tick's rows by pair name (``geometry_a/geometry_b``), for reports."""
+        names = self.scene.pair_names
+        return [names[k] for k in self._pairs]
 
     def _floor(self, D):
         """The near pairs of D and the distance each may not end below: d_s less the
@@ -112,6 +118,9 @@ class CollisionAvoidance:
         if not len(near):
             return 1.0
         pairs, start = D.pair[near], D.d[near]
+        fraction = self.scene.compiled_limit_step(conf, dq, pairs, start, floor)
+        if fraction is not None:  # (the same rule, in the kernel)
+            return fraction
         end = self._at_end(conf, dq, pairs)
         if np.all(end >= floor):
             return 1.0
