@@ -480,6 +480,43 @@ def _talos_reach(robot, hierarchical: bool, one_call: bool, ticks: int = 40, lif
 
 
 @needs_kernel
+def test_a_box_tick_that_guesses_its_active_bounds_takes_daqps_steps(monkeypatch, robots):
+    """A box-only tick first tries the bounds the last step held (kept only where the KKT
+    conditions hold): TALOS reaching past its arm's limits on weighted feet, each tick's step
+    equals daqp's (the same stack with the guess off) to round-off; the guess decides many
+    ticks, daqp the others (a bound that comes or goes)."""
+    robot = robots("talos")
+    monkeypatch.setenv("WBIK_KERNEL", "1")
+    hand = wbik.FrameTask(robot, "gripper_right_base_link", 10.0, 1.0)
+    feet = [wbik.FrameTask(robot, f, 100.0, 100.0) for f in ("left_sole_link",
+                                                             "right_sole_link")]
+    tasks = [hand, *feet, wbik.ComTask(robot, 1.0), wbik.PostureTask(robot, 1e-3)]
+    solvers = {}
+    for guess in (True, False):
+        stack = wbik.Stack(robot.nv, tasks, [wbik.ConfigurationLimit(robot),
+                                             wbik.VelocityLimit(robot)])
+        solvers[guess] = wbik.WeightedSolver(stack)
+        assert solvers[guess]._one_call is not None
+        stack._kernel.guess_active_bounds = guess
+    conf = wbik.Configuration(robot)
+    for t in tasks:
+        t.set_target_from_configuration(conf)
+    start, held, worst = hand.target.translation.copy(), 0, 0.0
+    for k in range(160):  # 0.6 m away in 1 s, then held there
+        reach = start + min(1.0, k / 100) * np.array([0.5, -0.3, 0.2])
+        hand.set_target(pin.SE3(hand.target.rotation, reach))
+        dq, reference = (solvers[guess].solve(conf, 0.01) for guess in (True, False))
+        assert solvers[True].report.ok and solvers[False].report.ok
+        worst = max(worst, np.max(np.abs(dq - reference)))
+        qp = solvers[True].stack.qp
+        held += int(np.any(dq == qp.lb) or np.any(dq == qp.ub))
+        conf.integrate(dq)
+    guessed = solvers[True].stack._kernel.guessed
+    assert solvers[False].stack._kernel.guessed == 0 and 30 <= guessed < held
+    assert worst <= 1e-12
+
+
+@needs_kernel
 def test_contact_and_polygon_rows_written_by_the_kernel_give_the_same_run(monkeypatch, robots):
     """Contacts and a support polygon: the kernel writes their rows itself each tick (bound
     once per layout, again when the left foot lifts) and checks the step's end, in the same

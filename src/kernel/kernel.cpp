@@ -14,6 +14,8 @@
 
 #include <boost/python.hpp>
 
+#include <Eigen/Cholesky>
+
 #include <pinocchio/algorithm/center-of-mass.hpp>
 #include <pinocchio/algorithm/geometry.hpp>
 #include <pinocchio/algorithm/frames.hpp>
@@ -866,11 +868,76 @@ class StackKernel : public TaskRows {
                   size_t m, size_t mi, double rank_tolerance, double *dq) {
     const size_t n = size_t(nv_);
     x_.resize(n);
+    if (m == 0 && guess_ && box_guess()) {  // (the box only: the last active bounds, verified)
+      clip_into(x_.data(), lb_buf_.data(), ub_buf_.data(), dq, n);
+      ++guessed_;
+      return 1;
+    }
     const int flag = daqp.solve_rows(H_buf_.data(), g_buf_.data(), lb_buf_.data(), ub_buf_.data(),
                                      rows, lower, upper, n, m, mi, rank_tolerance, x_.data());
     if (flag <= 0) return flag;
-    return clip_into(x_.data(), lb_buf_.data(), ub_buf_.data(), dq, n) ? flag : 0;
+    if (!clip_into(x_.data(), lb_buf_.data(), ub_buf_.data(), dq, n)) return 0;
+    if (m == 0) remember_active(dq);
+    return flag;
   }
+
+  // The box QP's minimiser in x_, when the bounds active at the last step (some were) are the
+  // active ones now: those coordinates at their bounds, the others from the Cholesky factor of
+  // their block of H. Kept only when it meets the KKT conditions (the free coordinates inside
+  // the box, each bound coordinate's gradient pushing it outwards): then it is the optimum of
+  // this strictly convex QP, which daqp would return (to its round-off); else false, and daqp
+  // solves. Ticks move little, so the active bounds rarely change: one factorisation instead
+  // of daqp's iterations, one per bound it activates. (With no bound active, daqp's first
+  // check is this very factorisation: left to it.)
+  bool box_guess() {
+    const Eigen::Index n = nv_;
+    if (Eigen::Index(active_.size()) != n ||
+        std::all_of(active_.begin(), active_.end(), [](int a) { return a == 0; }))
+      return false;
+    const Eigen::Map<const RowMatrix> H(H_buf_.data(), n, n);
+    const double *g = g_buf_.data(), *lb = lb_buf_.data(), *ub = ub_buf_.data();
+    free_.clear();
+    for (Eigen::Index i = 0; i < n; ++i) {
+      if (active_[i] == 0) free_.push_back(i);
+      x_[i] = active_[i] < 0 ? lb[i] : active_[i] > 0 ? ub[i] : 0.0;
+      if (!std::isfinite(x_[i])) return false;
+    }
+    const Eigen::Index nf = Eigen::Index(free_.size());
+    const Eigen::Map<Eigen::VectorXd> x(x_.data(), n);
+    if (nf) {
+      H_free_ = H(free_, free_);
+      rhs_.resize(nf);
+      for (Eigen::Index a = 0; a < nf; ++a) rhs_[a] = -(g[free_[a]] + H.row(free_[a]).dot(x));
+      llt_.compute(H_free_);
+      if (llt_.info() != Eigen::Success) return false;
+      llt_.solveInPlace(rhs_);
+      for (Eigen::Index a = 0; a < nf; ++a) {
+        const double v = rhs_[a];
+        if (!(v >= lb[free_[a]] && v <= ub[free_[a]])) return false;
+        x_[free_[a]] = v;
+      }
+    }
+    for (Eigen::Index i = 0; i < n; ++i) {
+      if (active_[i] == 0) continue;
+      const double gradient = H.row(i).dot(x) + g[i];
+      if (!(active_[i] < 0 ? gradient >= 0.0 : gradient <= 0.0)) return false;
+    }
+    return true;
+  }
+
+  // Which bounds the step dq (clipped into the box) holds: box_guess's next guess.
+  void remember_active(const double *dq) {
+    const double *lb = lb_buf_.data(), *ub = ub_buf_.data();
+    active_.resize(size_t(nv_));
+    for (Eigen::Index i = 0; i < nv_; ++i)
+      active_[i] = dq[i] <= lb[i] + ACTIVE_TOLERANCE ? -1 : dq[i] >= ub[i] - ACTIVE_TOLERANCE ? 1 : 0;
+  }
+  static constexpr double ACTIVE_TOLERANCE = 1e-9;  // a step this near a bound holds it
+
+ public:
+  bool guess_ = true;   // box_guess tried first (false: daqp solves every box-only tick)
+  size_t guessed_ = 0;  // box-only ticks box_guess solved
+ private:
 
   struct BoundContact {
     nb::object contact;  // read each tick: its pose, whether it holds a prediction
@@ -900,6 +967,12 @@ class StackKernel : public TaskRows {
   bool bounds_ = false;
   Eigen::VectorXd difference_;
   std::vector<double> x_;       // solve's scratch: daqp's solution
+  // box_guess': the last box-only step's active bounds (-1 lower, 1 upper, 0 free), scratch
+  std::vector<int> active_;
+  std::vector<Eigen::Index> free_;
+  Eigen::MatrixXd H_free_;
+  Eigen::VectorXd rhs_;
+  Eigen::LLT<Eigen::MatrixXd> llt_;
   // bind_rows': the rows the kernel writes, their buffers, the step-end check
   std::vector<BoundContact> bound_;
   std::vector<BoundPolygon> bound_polygons_;
@@ -1681,6 +1754,8 @@ NB_MODULE(_kernel, m) {
       .def("build", &StackKernel::build, nb::arg("conf"), nb::arg("dt"))
       .def("solve", &StackKernel::solve, nb::arg("conf"), nb::arg("dt"), nb::arg("daqp"),
            nb::arg("dq"))
+      .def_rw("guess_active_bounds", &StackKernel::guess_)
+      .def_ro("guessed", &StackKernel::guessed_)
       .def("solve_rows", &StackKernel::solve_rows, nb::arg("conf"), nb::arg("dt"),
            nb::arg("daqp"), nb::arg("dq"), nb::arg("rows"), nb::arg("lower"), nb::arg("upper"),
            nb::arg("mi"), nb::arg("rank_tolerance"))
