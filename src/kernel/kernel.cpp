@@ -1049,10 +1049,6 @@ class Hierarchy {
                                size_t(n), m, mi, rank_tolerance, x.data());
       } else {
         f_.noalias() = kept_ * x;  // (x: the level above's solution)
-        H_ = H;
-        H_.noalias() += conditioning_ * kept_.transpose() * kept_;
-        g_ = g;
-        g_.noalias() -= conditioning_ * kept_.transpose() * f_;
         // the rows: the inequalities, the general equalities, then the levels' above
         const size_t mr = m + size_t(mk);
         R_.resize(Eigen::Index(mr), n);
@@ -1066,9 +1062,20 @@ class Hierarchy {
         R_.bottomRows(mk) = kept_;
         lower_.tail(mk) = f_;
         upper_.tail(mk) = f_;
-        flag = daqp.solve_rows(H_.data(), g_.data(), lb_.data(), ub_.data(), R_.data(),
-                               lower_.data(), upper_.data(), size_t(n), mr, mi, rank_tolerance,
-                               x.data());
+        // the equalities eliminated on the level's own H (where the conditioning vanishes),
+        // else the conditioned QP (HierarchicalSolver._solve_level, which this mirrors)
+        flag = daqp.reduce(H.data(), g.data(), lb_.data(), ub_.data(), R_.data(), Eigen::Index(mi),
+                           lower_.data(), upper_.data(), R_.data() + mi * size_t(n),
+                           Eigen::Index(mr - mi), lower_.data() + mi, n, rank_tolerance, x.data());
+        if (flag <= 0 || !std::isfinite(x.sum())) {
+          H_ = H;
+          H_.noalias() += conditioning_ * kept_.transpose() * kept_;
+          g_ = g;
+          g_.noalias() -= conditioning_ * kept_.transpose() * f_;
+          flag = daqp.solve_rows(H_.data(), g_.data(), lb_.data(), ub_.data(), R_.data(),
+                                 lower_.data(), upper_.data(), size_t(n), mr, mi, rank_tolerance,
+                                 x.data());
+        }
       }
       if (flag <= 0) return flag;
       if (!std::isfinite(x.sum())) return 0;

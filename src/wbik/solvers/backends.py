@@ -46,8 +46,9 @@ class DaqpBackend:
         self.compiled = self._solve if kernel.calls_daqp() else None
         self._cache = {}  # shapes -> (empty A, sense): allocated once per shape
 
-    def _reduced(self, H, g, lb, ub, C, l, u, E, f):
-        """x with the equality rows eliminated (None: solve the QP as stated)."""
+    def eliminated(self, H, g, lb, ub, C, l, u, E, f):
+        """x with the equality rows E x = f eliminated (C, l, u: inequality rows, or None),
+        or None where the elimination does not apply (dependent rows) or its QP fails."""
         if C is None:
             key = ("no rows", len(g))
             if key not in self._cache:
@@ -66,7 +67,7 @@ class DaqpBackend:
             A, sense = self._cache[key]
             return self._solve(H, g, A, ub, lb, sense)
         if E is not None and len(E) and lb is not None:
-            x = self._reduced(H, g, lb, ub, C, l, u, E, f)
+            x = self.eliminated(H, g, lb, ub, C, l, u, E, f)
             if x is not None:
                 return x
         n = len(g)
@@ -93,7 +94,7 @@ class DaqpBackend:
         ``mi`` rows inequalities, the others equalities (lower = upper)."""
         n, m = len(g), len(A)
         if m > mi:
-            x = self._reduced(H, g, lb, ub, A[:mi], lower[:mi], upper[:mi], A[mi:], lower[mi:])
+            x = self.eliminated(H, g, lb, ub, A[:mi], lower[:mi], upper[:mi], A[mi:], lower[mi:])
             if x is not None:
                 return x
         key = ("stacked", n, mi, m)

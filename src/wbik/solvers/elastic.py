@@ -26,7 +26,8 @@ def finite(x) -> bool:
     return x is not None and math.isfinite(x.sum())
 
 
-def _call(solve, *args):
+def solved(solve, *args):
+    """solve(*args), or None when it fails or gives a solution that is not finite."""
     try:
         x = solve(*args)
     except (ValueError, RuntimeError, ArithmeticError):
@@ -43,14 +44,14 @@ def solve_constrained(backend, H, g, lb, ub, rows: ConstraintRows | None = None,
     stated=False: the QP as stated failed already (the compiled kernel tried it): the
     elastic problem straight away."""
     if rows is None:
-        return _call(backend.solve, H, g, lb, ub, None, None, None, E, f), {}
+        return solved(backend.solve, H, g, lb, ub, None, None, None, E, f), {}
     if not stated:
         x = None
     elif E is None and rows.stacked is not None and hasattr(backend, "solve_stacked"):
-        x = _call(backend.solve_stacked, H, g, lb, ub, len(rows.C), *rows.stacked)
+        x = solved(backend.solve_stacked, H, g, lb, ub, len(rows.C), *rows.stacked)
     else:
-        C, l, u, E_all, f_all = _stacked(rows, E, f)
-        x = _call(backend.solve, H, g, lb, ub, C, l, u, E_all, f_all)
+        C, l, u, E_all, f_all = stacked_rows(rows, E, f)
+        x = solved(backend.solve, H, g, lb, ub, C, l, u, E_all, f_all)
     if x is not None:
         return x, {}
     soft_i, soft_e = np.flatnonzero(rows.relax_inequality), np.flatnonzero(rows.relax_equality)
@@ -59,7 +60,9 @@ def solve_constrained(backend, H, g, lb, ub, rows: ConstraintRows | None = None,
     return _elastic(backend, H, g, lb, ub, rows, E, f, soft_i, soft_e)
 
 
-def _stacked(rows, E, f):
+def stacked_rows(rows: ConstraintRows, E, f):
+    """(C, l, u, E, f): the rows' inequalities (None if none) and their equalities with
+    E x = f after them (None if none at all)."""
     C = rows.C if len(rows.C) else None
     l, u = (rows.l, rows.u) if C is not None else (None, None)
     blocks = [(M, v) for M, v in ((rows.E, rows.f), (E, f)) if M is not None and len(M)]
@@ -87,7 +90,7 @@ def _elastic(backend, H, g, lb, ub, rows, E, f, soft_i, soft_e):
         fe = np.concatenate([rows.f, f])
     else:
         fe = rows.f
-    x = _call(backend.solve, Hx, gx, lbx, ubx, Ci if len(Ci) else None,
+    x = solved(backend.solve, Hx, gx, lbx, ubx, Ci if len(Ci) else None,
               rows.l if len(Ci) else None, rows.u if len(Ci) else None,
               Ee if len(Ee) else None, fe if len(Ee) else None)
     if x is None:

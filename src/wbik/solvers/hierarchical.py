@@ -25,7 +25,7 @@ from .. import kernel
 from ..configuration import Configuration
 from ..stack import Stack
 from .backends import make_backend
-from .elastic import finite, relax_to, solve_constrained
+from .elastic import finite, relax_to, solve_constrained, solved, stacked_rows
 from .nullspace import RANK_TOLERANCE
 from .report import LevelReport, StepReport, active_bounds
 from .weighted import DEFAULT_BACKEND, check_dt
@@ -33,7 +33,9 @@ from .weighted import DEFAULT_BACKEND, check_dt
 # Below the top level the level's own Hessian is nearly singular on the directions that the
 # levels above fix (only lambda acts there), which makes the QP slow and fragile. Adding
 # rho ||E (dq - dq_above)||^2 changes nothing on the feasible set E dq = E dq_above, so the
-# solution is the same, and the Hessian H + rho E^T E is well conditioned.
+# solution is the same, and the Hessian H + rho E^T E is well conditioned. A back end that
+# eliminates the equalities (daqp) solves on that set itself, where the term vanishes: it is
+# tried first on the level's own H, and the conditioned QP only where it does not apply.
 EQUALITY_CONDITIONING = 1.0
 # A level above the last rarely fixes every direction (feet and CoM leave the arms free):
 # its lambda only picks one step of its optimal set, and the levels below re-optimise over
@@ -96,6 +98,13 @@ class HierarchicalSolver:
         if E is None:
             return solve_constrained(backend, qp.H, qp.g, lb, ub, rows)
         f = E @ dq
+        eliminated = getattr(backend, "eliminated", None)
+        if eliminated is not None:
+            C, l, u, E_all, f_all = (None, None, None, E, f) if rows is None else \
+                stacked_rows(rows, E, f)
+            x = solved(eliminated, qp.H, qp.g, lb, ub, C, l, u, E_all, f_all)
+            if x is not None:
+                return x, {}
         H = qp.H + EQUALITY_CONDITIONING * (E.T @ E)
         g = qp.g - EQUALITY_CONDITIONING * (E.T @ f)
         sol, relaxed = solve_constrained(backend, H, g, lb, ub, rows, E, f)
