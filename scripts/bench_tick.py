@@ -124,7 +124,7 @@ class WbikTick:
         for c in self.contacts:  # as the loop does: phases set to the tick's end time
             c.update(t)
         conf = self.conf
-        conf.integrate(self.solver.solve(conf, ts.DT))
+        self.solver.step(conf, ts.DT)  # solve, then integrate
         self.relaxed_ticks += bool(self.solver.report.relaxed)
         for task, _ in self.moving:
             errors += np.linalg.norm(conf.frame_pose(task.frame_id).translation
@@ -237,7 +237,7 @@ class WbikCollisionTick:
             task.set_target(pin.SE3(pose0.rotation,
                                     self.cs.hand_target(pose0.translation, hand, t)))
         conf = self.conf
-        conf.integrate(self.solver.solve(conf, self.dt))
+        self.solver.step(conf, self.dt)  # solve, then integrate
         report = self.solver.report
         self.relaxed_ticks += bool(report.relaxed)
         self.shortened_ticks += getattr(report, "step_fraction", 1.0) < 1.0

@@ -517,6 +517,51 @@ def test_a_box_tick_that_guesses_its_active_bounds_takes_daqps_steps(monkeypatch
 
 
 @needs_kernel
+@pytest.mark.parametrize("name", ["ur5", "talos"])
+def test_a_step_in_one_kernel_call_is_solve_then_integrate(monkeypatch, robots, name):
+    """solver.step (solve and integrate in one kernel call, a box-only stack) gives exactly
+    solve then conf.integrate: the same q and kinematics at every tick, the same steps and
+    reports; a failed tick (a NaN posture target) takes the zero step, q unchanged."""
+    robot = robots(name)
+    monkeypatch.setenv("WBIK_KERNEL", "1")
+    frame = "tool0" if name == "ur5" else "gripper_right_base_link"
+    hand = wbik.FrameTask(robot, frame, 10.0, 1.0)
+    tasks = [hand, wbik.PostureTask(robot, 1e-3)]
+    runs = []
+    for fused in (True, False):
+        stack = wbik.Stack(robot.nv, tasks, [wbik.ConfigurationLimit(robot),
+                                             wbik.VelocityLimit(robot)])
+        solver, conf = wbik.WeightedSolver(stack), wbik.Configuration(robot)
+        assert solver._one_step is not None and conf._integrate is not None
+        for t in tasks:
+            t.set_target_from_configuration(conf)
+        start, out = hand.target.translation.copy(), []
+        for k in range(60):
+            hand.set_target(pin.SE3(hand.target.rotation,
+                                    start + min(1.0, k / 30) * np.array([0.3, -0.3, 0.2])))
+            if fused:
+                dq = solver.step(conf, 0.01)
+            else:
+                dq = solver.solve(conf, 0.01)
+                conf.integrate(dq)
+            out.append((conf.q.copy(), conf.frame_pose(hand.frame_id).homogeneous, dq,
+                        solver.report.ok, solver.report.status))
+        runs.append(out)
+    for (q, pose, dq, ok, status), (q2, pose2, dq2, ok2, status2) in zip(*runs):
+        assert np.array_equal(q, q2) and np.array_equal(pose, pose2) and np.array_equal(dq, dq2)
+        assert ok and ok2 and status == status2 == "solved"
+    broken = wbik.PostureTask(robot, 1e-3)
+    stack = wbik.Stack(robot.nv, [hand, broken], [wbik.ConfigurationLimit(robot)])
+    solver, conf = wbik.WeightedSolver(stack), wbik.Configuration(robot)
+    broken.set_target_from_configuration(conf)
+    broken.target[:] = np.nan  # (read at each build: a NaN gradient)
+    q0 = conf.q.copy()
+    dq = solver.step(conf, 0.01)
+    assert not solver.report.ok and solver.failures == 1 and np.array_equal(dq, 0 * dq)
+    assert np.array_equal(conf.q, q0)
+
+
+@needs_kernel
 def test_contact_and_polygon_rows_written_by_the_kernel_give_the_same_run(monkeypatch, robots):
     """Contacts and a support polygon: the kernel writes their rows itself each tick (bound
     once per layout, again when the left foot lifts) and checks the step's end, in the same

@@ -937,6 +937,7 @@ class StackKernel : public TaskRows {
  public:
   bool guess_ = true;   // box_guess tried first (false: daqp solves every box-only tick)
   size_t guessed_ = 0;  // box-only ticks box_guess solved
+  int last_flag_ = 0;   // daqp's exitflag of the last step (stack_step)
  private:
 
   struct BoundContact {
@@ -1157,6 +1158,18 @@ class Integrator {
   std::vector<Eigen::Index> limited_, frames_;
   Eigen::VectorXd lower_, upper_;
 };
+
+// StackKernel.step: solve() and, when it gives a step, the step taken by the Configuration's
+// Integrator (q (+) dq, the clamp, the kinematics pass into its data): the new q, or None when
+// there is none (the kernel's last_flag: daqp's exitflag <= 0, or 0 for a step that is not
+// finite, dq untouched; > 0 when q (+) dq is not finite, dq written).
+nb::object stack_step(StackKernel &kernel, nb::handle conf, double dt, Daqp &daqp,
+                      nb::handle dq_obj, Integrator &integrate) {
+  Buffer dq = nb::cast<Buffer>(dq_obj);
+  kernel.last_flag_ = kernel.solve(conf, dt, daqp, dq);
+  if (kernel.last_flag_ <= 0) return nb::none();
+  return integrate(nb::cast<Values>(conf.attr("q")), nb::cast<Values>(nb::handle(dq_obj)));
+}
 
 // contact_error's e as a new array (Contact.residual), J written.
 nb::object contact_residual(nb::handle conf, Eigen::Index frame, nb::handle pose, bool surface,
@@ -1761,6 +1774,9 @@ NB_MODULE(_kernel, m) {
       .def("build", &StackKernel::build, nb::arg("conf"), nb::arg("dt"))
       .def("solve", &StackKernel::solve, nb::arg("conf"), nb::arg("dt"), nb::arg("daqp"),
            nb::arg("dq"))
+      .def("step", &stack_step, nb::arg("conf"), nb::arg("dt"), nb::arg("daqp"), nb::arg("dq"),
+           nb::arg("integrate"))
+      .def_ro("last_flag", &StackKernel::last_flag_)
       .def_rw("guess_active_bounds", &StackKernel::guess_)
       .def_ro("guessed", &StackKernel::guessed_)
       .def("solve_rows", &StackKernel::solve_rows, nb::arg("conf"), nb::arg("dt"),

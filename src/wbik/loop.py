@@ -154,7 +154,7 @@ class RunRecord:
     times: list[float] = field(default_factory=list)
     q: list[np.ndarray] = field(default_factory=list)  # q[0] is the start
     errors: dict[str, dict[str, list[float]]] = field(default_factory=dict)
-    solve_times: list[float] = field(default_factory=list)  # s, build + solve per tick
+    solve_times: list[float] = field(default_factory=list)  # s per tick: report.solve_time
     violations: list[float] = field(default_factory=list)  # past any position limit, per q
     failures: int = 0
     # conditioning of each task's Jacobian over the run: smallest singular value, and the
@@ -272,7 +272,7 @@ def run(solver, conf: Configuration, dt: float, duration: float,
             on_tick(t, conf)
         for c in scheduled:
             c.update(t)
-        dq = solver.solve(conf, dt)
+        dq = solver.step(conf, dt)  # (solve, then conf.integrate(dq))
         rec.solve_times.append(solver.report.solve_time)
         rec.relaxed.append(dict(solver.report.relaxed))
         if rec.collision is not None:
@@ -280,7 +280,6 @@ def run(solver, conf: Configuration, dt: float, duration: float,
             rec.collision.step_fractions.append(solver.report.step_fraction)
         if polygon is not None:
             rec.balance.active_rows.append(polygon.active_rows(dq))
-        conf.integrate(dq)
         rec.times.append(t)
         rec.q.append(conf.q.copy())
         rec.violations.append(robot.limit_violation(conf.q))

@@ -238,12 +238,7 @@ class Stack:
         eliminated first): daqp's exitflag (> 0: the step, clipped into the box, written into
         dq), or 0 when its solution was not finite. ``qp`` holds the tick's QP after, its
         rows included, for a caller that must solve it otherwise (elastic mode)."""
-        if conf.robot is not self._robot:
-            self.check_robot(conf.robot)
-        self._dt = dt
-        if dt != self._rate_dt:
-            self._rates(conf, dt)
-        self._step_end_worst = None
+        self.ready_compiled(conf, dt)
         if self._bindable:
             for c in self._versioned:  # a contact that just started holds its pose first
                 c.sync(conf)
@@ -260,6 +255,16 @@ class Stack:
             self._bind_rows(rows, key)
         return self._kernel.solve_rows(conf, dt, daqp, dq, *rows.stacked, len(rows.C),
                                        RANK_TOLERANCE)
+
+    def ready_compiled(self, conf: Configuration, dt: float) -> None:
+        """Before a kernel call that builds the tick: conf's robot checked, the rate box for
+        this dt, no step-end error of an earlier tick."""
+        if conf.robot is not self._robot:
+            self.check_robot(conf.robot)
+        self._dt = dt
+        if dt != self._rate_dt:
+            self._rates(conf, dt)
+        self._step_end_worst = None
 
     def _bind_rows(self, rows: ConstraintRows, key: tuple) -> None:
         """Let the kernel write the rows of this layout itself from the next tick on (until

@@ -113,6 +113,12 @@ class ClassicalSolver:
         self.report = StepReport(ok, status, time.perf_counter() - t0)
         return dq.copy()
 
+    def step(self, conf: Configuration, dt: float) -> np.ndarray:
+        """Solve one tick and take its step: ``conf.integrate(self.solve(conf, dt))``; dq."""
+        dq = self.solve(conf, dt)
+        conf.integrate(dq)
+        return dq
+
     def levels(self) -> list[LevelReport]:
         active = active_bounds(self._dq, self._lb, self._ub)
         return [LevelReport(p, float(np.linalg.norm(A @ self._dq - w)), active)

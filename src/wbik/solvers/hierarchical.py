@@ -191,6 +191,12 @@ class HierarchicalSolver:
         report.solve_time = time.perf_counter() - t0
         return self._dq.copy()
 
+    def step(self, conf: Configuration, dt: float) -> np.ndarray:
+        """Solve one tick and take its step: ``conf.integrate(self.solve(conf, dt))``; dq."""
+        dq = self.solve(conf, dt)
+        conf.integrate(dq)
+        return dq
+
     def levels(self) -> list[LevelReport]:
         """Per level of the last solve: residual at the returned step, bounds active at the
         level's own solution, slack (how much it moved the rows of the levels above: zero up

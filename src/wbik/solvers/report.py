@@ -37,7 +37,7 @@ class StepReport:
 
     ok: bool = True
     status: str = "solved"
-    solve_time: float = 0.0  # s, building and solving
+    solve_time: float = 0.0  # s, building and solving (with the integration: see step)
     relaxed: dict[str, float] = field(default_factory=dict)  # see LevelReport.relaxed
     step_fraction: float = 1.0  # < 1: the constraints shortened the step (Stack.finish_step)
     levels: list[LevelReport] = field(default_factory=list)

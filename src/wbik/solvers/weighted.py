@@ -49,6 +49,8 @@ class WeightedSolver:
         self._dt = None  # the last dt checked
         # the kernel's daqp when the stack lets the kernel build and solve a tick in one call
         self._one_call = getattr(self.backend, "compiled", None) if stack.one_call else None
+        # ... and take the step in that call too (step), when the stack has no general rows
+        self._one_step = None if stack.has_rows else self._one_call
 
     def solve(self, conf: Configuration, dt: float) -> np.ndarray:
         """The step dq (tangent space, length nv) for one tick of length dt."""
@@ -84,19 +86,49 @@ class WeightedSolver:
             ok = x is not None and self._clip(x, qp.lb, qp.ub, dq)
             if x is not None:  # (read when not ok: the clip found NaN or infinity)
                 status = "failed: non-finite"
+        self._record(ok, dq, status, relaxed)
+        if ok and rows is not None:
+            self._dq, report.step_fraction = self.stack.finish_step(conf, self._dq, qp.lb, qp.ub)
+        report.solve_time = time.perf_counter() - t0
+        return self._dq.copy()
+
+    def step(self, conf: Configuration, dt: float) -> np.ndarray:
+        """Solve one tick and take its step: ``conf.integrate(self.solve(conf, dt))``, the
+        step dq returned. A stack without general rows on the kernel path does both in one
+        kernel call (``report.solve_time`` then includes the integration)."""
+        stack = self.stack
+        if self._one_step is None or conf._integrate is None:
+            dq = self.solve(conf, dt)
+            conf.integrate(dq)
+            return dq
+        if dt is not self._dt:
+            check_dt(dt)
+            self._dt = dt
+        t0 = time.perf_counter()
+        stack.ready_compiled(conf, dt)
+        dq = np.empty(stack.nv)
+        q = stack._kernel.step(conf, dt, self._one_step, dq, conf._integrate)
+        flag = 1 if q is not None else stack._kernel.last_flag
+        self._record(flag > 0, dq, "failed" if flag < 0 else "failed: non-finite", {})
+        self.report.solve_time = time.perf_counter() - t0
+        if q is not None:
+            conf.q = q
+            conf.kinematics_updated()
+        else:  # a failed tick's zero step (or the reason why q (+) dq is not finite)
+            conf.integrate(self._dq)
+        return self._dq.copy()
+
+    def _record(self, ok: bool, dq: np.ndarray, status: str, relaxed: dict) -> None:
+        """The tick's outcome: the step dq (ok), or a failure (status; a zero step)."""
+        report = self.report
         report.relaxed = relaxed
         if ok:
             self._dq = dq
             report.ok, report.status = True, "relaxed" if relaxed else "solved"
-            if rows is not None:
-                self._dq, report.step_fraction = self.stack.finish_step(conf, self._dq,
-                                                                        qp.lb, qp.ub)
         else:
             self.failures += 1
-            self._dq = np.zeros(nv)
+            self._dq = np.zeros(self.stack.nv)
             report.ok, report.status = False, status
-        report.solve_time = time.perf_counter() - t0
-        return self._dq.copy()
 
     def levels(self) -> list[LevelReport]:
         """The last solve, as one level: residual, active bounds (computed on demand)."""
