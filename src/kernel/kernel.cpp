@@ -143,6 +143,62 @@ bool bind_daqp(const std::string &path) {
   return true;
 }
 
+// A box QP's minimiser guessed from the bounds active at the last step (`active`: -1 at the
+// lower bound, 1 at the upper, 0 free, one per coordinate; some nonzero): those coordinates at
+// their bounds, the others from the Cholesky factor of their block of H (row-major n x n). Kept
+// only when it meets the KKT conditions (every free coordinate inside its bounds, every bound
+// coordinate's gradient pushing it outwards) with the k rows lower <= rows x <= upper (row-
+// major k x n) all holding, none of them active: then it is the optimum of this strictly convex
+// QP, the one daqp returns (to its round-off). Ticks move little, so the active bounds rarely
+// change: one factorisation instead of daqp's iterations, one per bound it activates. (With no
+// bound active, daqp's first step is this very factorisation: left to it.)
+struct BoxGuess {
+  bool solve(const double *Hp, const double *g, const double *lb, const double *ub,
+             const int *active, Eigen::Index n, const double *rows, const double *lower,
+             const double *upper, Eigen::Index k, double *xp) {
+    if (std::all_of(active, active + n, [](int a) { return a == 0; })) return false;
+    const Eigen::Map<const RowMatrix> H(Hp, n, n);
+    free_.clear();
+    for (Eigen::Index i = 0; i < n; ++i) {
+      if (active[i] == 0) free_.push_back(i);
+      xp[i] = active[i] < 0 ? lb[i] : active[i] > 0 ? ub[i] : 0.0;
+      if (!std::isfinite(xp[i])) return false;
+    }
+    const Eigen::Index nf = Eigen::Index(free_.size());
+    const Eigen::Map<Eigen::VectorXd> x(xp, n);
+    if (nf) {
+      H_free_ = H(free_, free_);
+      rhs_.resize(nf);
+      for (Eigen::Index a = 0; a < nf; ++a) rhs_[a] = -(g[free_[a]] + H.row(free_[a]).dot(x));
+      llt_.compute(H_free_);
+      if (llt_.info() != Eigen::Success) return false;
+      llt_.solveInPlace(rhs_);
+      for (Eigen::Index a = 0; a < nf; ++a) {
+        const double v = rhs_[a];
+        if (!(v >= lb[free_[a]] && v <= ub[free_[a]])) return false;
+        xp[free_[a]] = v;
+      }
+    }
+    for (Eigen::Index i = 0; i < n; ++i) {
+      if (active[i] == 0) continue;
+      const double gradient = H.row(i).dot(x) + g[i];
+      if (!(active[i] < 0 ? gradient >= 0.0 : gradient <= 0.0)) return false;
+    }
+    if (k) {
+      const Eigen::VectorXd r = Eigen::Map<const RowMatrix>(rows, k, n) * x;
+      for (Eigen::Index j = 0; j < k; ++j)
+        if (!(r[j] >= lower[j] && r[j] <= upper[j])) return false;
+    }
+    return true;
+  }
+
+ private:
+  std::vector<Eigen::Index> free_;
+  Eigen::MatrixXd H_free_;
+  Eigen::VectorXd rhs_;
+  Eigen::LLT<Eigen::MatrixXd> llt_;
+};
+
 // daqp's solve with fixed settings (daqp's defaults but primal_tol and eps_prox), called as
 // daqp.solve is: minimise 1/2 x'Hx + g'x subject to lower <= [x[:ms]; A x] <= upper, where
 // ms = len(upper) - rows of A are simple bounds and sense 5 marks an equality.
@@ -192,10 +248,14 @@ class Daqp {
 
   // reduced's work on raw arrays (row-major C: mc x n, E: m x n): daqp's exitflag on the
   // reduced QP (> 0: x written), or NOT_REDUCED.
+  //
+  // active, guess: the bounds active at the last step (per coordinate) and a BoxGuess, which
+  // first tries them on the reduced QP (its rows all inactive; `guessed` says whether it held).
   int reduce(const double *H, const double *g, const double *lbv, const double *ubv,
              const double *C, Eigen::Index mc, const double *lv, const double *uv,
              const double *E, Eigen::Index m, const double *f, Eigen::Index n,
-             double rank_tolerance, double *x) {
+             double rank_tolerance, double *x, const int *active = nullptr,
+             BoxGuess *guess = nullptr, bool *guessed = nullptr) {
     Eigen::Map<const RowMatrix> Hm(H, n, n), Em(E, m, n), Cm(C, mc, n);
     S_.clear();
     F_.clear();
@@ -274,9 +334,19 @@ class Daqp {
     }
     sense_.assign(nr + rows, 0);
     z_.resize(nr);
-    const int flag = solve(Hr_.data(), gr.data(), rows ? A_.data() : nullptr, upper_.data(),
-                           lower_.data(), sense_.data(), int(nr), int(nr + rows), int(nr),
-                           z_.data());
+    int flag = 0;
+    if (guess) {  // the last step's active bounds, on the reduced coordinates
+      active_.resize(nr);
+      for (Eigen::Index i = 0; i < nf; ++i) active_[i] = active[F_[i]];
+      for (Eigen::Index i = 0; i < k; ++i) active_[nf + i] = active[S_[m + i]];
+      *guessed = guess->solve(Hr_.data(), gr.data(), lower_.data(), upper_.data(),
+                              active_.data(), nr, A_.data(), lower_.data() + nr,
+                              upper_.data() + nr, rows, z_.data());
+      if (*guessed) flag = 1;
+    }
+    if (flag == 0)
+      flag = solve(Hr_.data(), gr.data(), rows ? A_.data() : nullptr, upper_.data(),
+                   lower_.data(), sense_.data(), int(nr), int(nr + rows), int(nr), z_.data());
     if (flag <= 0) return flag;
     for (Eigen::Index i = 0; i < nf; ++i) x[F_[i]] = z_[i];
     for (Eigen::Index i = 0; i < k; ++i) x[S_[m + i]] = z_[nf + i];
@@ -290,13 +360,17 @@ class Daqp {
   // DaqpBackend.solve_stacked solves it: the equalities eliminated first (reduce), else
   // (dependent rows, a failed reduced QP) all rows to daqp, the equalities of sense 5.
   // daqp's exitflag (> 0: x written).
+  // active, guess, guessed: as reduce takes them.
   int solve_rows(const double *H, const double *g, const double *lb, const double *ub,
                  const double *rows, const double *lower, const double *upper, size_t n,
-                 size_t m, size_t mi, double rank_tolerance, double *x) {
+                 size_t m, size_t mi, double rank_tolerance, double *x,
+                 const int *active = nullptr, BoxGuess *guess = nullptr,
+                 bool *guessed = nullptr) {
     int flag = NOT_REDUCED;
     if (m > mi)
       flag = reduce(H, g, lb, ub, rows, Eigen::Index(mi), lower, upper, rows + mi * n,
-                    Eigen::Index(m - mi), lower + mi, Eigen::Index(n), rank_tolerance, x);
+                    Eigen::Index(m - mi), lower + mi, Eigen::Index(n), rank_tolerance, x,
+                    active, guess, guessed);
     if (flag > 0) return flag;
     bounds_upper_.resize(n + m);  // the box as simple bounds, then the rows
     bounds_lower_.resize(n + m);
@@ -332,7 +406,7 @@ class Daqp {
   Eigen::MatrixXd lu_, W_, H_SS_, H_FS_, C_S_, HZ_;
   RowMatrix Hr_, A_;
   Eigen::VectorXd upper_, lower_, z_;
-  std::vector<int> sense_;
+  std::vector<int> sense_, active_;
   std::vector<double> bounds_upper_, bounds_lower_;  // solve_rows': the box and the rows
   std::vector<int> rows_sense_;
 };
@@ -868,64 +942,28 @@ class StackKernel : public TaskRows {
                   size_t m, size_t mi, double rank_tolerance, double *dq) {
     const size_t n = size_t(nv_);
     x_.resize(n);
-    if (m == 0 && guess_ && box_guess()) {  // (the box only: the last active bounds, verified)
-      clip_into(x_.data(), lb_buf_.data(), ub_buf_.data(), dq, n);
-      ++guessed_;
-      return 1;
+    const bool known = guess_ && active_.size() == n;  // the last step's active bounds
+    bool guessed = false;
+    int flag;
+    if (m == 0 && known &&
+        box_.solve(H_buf_.data(), g_buf_.data(), lb_buf_.data(), ub_buf_.data(), active_.data(),
+                   nv_, nullptr, nullptr, nullptr, 0, x_.data())) {
+      guessed = true;
+      flag = 1;
+    } else {  // (with equality rows, the guess is tried on the QP they reduce to)
+      flag = daqp.solve_rows(H_buf_.data(), g_buf_.data(), lb_buf_.data(), ub_buf_.data(), rows,
+                             lower, upper, n, m, mi, rank_tolerance, x_.data(),
+                             known ? active_.data() : nullptr, known ? &box_ : nullptr,
+                             &guessed);
     }
-    const int flag = daqp.solve_rows(H_buf_.data(), g_buf_.data(), lb_buf_.data(), ub_buf_.data(),
-                                     rows, lower, upper, n, m, mi, rank_tolerance, x_.data());
     if (flag <= 0) return flag;
     if (!clip_into(x_.data(), lb_buf_.data(), ub_buf_.data(), dq, n)) return 0;
-    if (m == 0) remember_active(dq);
+    guessed_ += guessed;
+    remember_active(dq);
     return flag;
   }
 
-  // The box QP's minimiser in x_, when the bounds active at the last step (some were) are the
-  // active ones now: those coordinates at their bounds, the others from the Cholesky factor of
-  // their block of H. Kept only when it meets the KKT conditions (the free coordinates inside
-  // the box, each bound coordinate's gradient pushing it outwards): then it is the optimum of
-  // this strictly convex QP, which daqp would return (to its round-off); else false, and daqp
-  // solves. Ticks move little, so the active bounds rarely change: one factorisation instead
-  // of daqp's iterations, one per bound it activates. (With no bound active, daqp's first
-  // check is this very factorisation: left to it.)
-  bool box_guess() {
-    const Eigen::Index n = nv_;
-    if (Eigen::Index(active_.size()) != n ||
-        std::all_of(active_.begin(), active_.end(), [](int a) { return a == 0; }))
-      return false;
-    const Eigen::Map<const RowMatrix> H(H_buf_.data(), n, n);
-    const double *g = g_buf_.data(), *lb = lb_buf_.data(), *ub = ub_buf_.data();
-    free_.clear();
-    for (Eigen::Index i = 0; i < n; ++i) {
-      if (active_[i] == 0) free_.push_back(i);
-      x_[i] = active_[i] < 0 ? lb[i] : active_[i] > 0 ? ub[i] : 0.0;
-      if (!std::isfinite(x_[i])) return false;
-    }
-    const Eigen::Index nf = Eigen::Index(free_.size());
-    const Eigen::Map<Eigen::VectorXd> x(x_.data(), n);
-    if (nf) {
-      H_free_ = H(free_, free_);
-      rhs_.resize(nf);
-      for (Eigen::Index a = 0; a < nf; ++a) rhs_[a] = -(g[free_[a]] + H.row(free_[a]).dot(x));
-      llt_.compute(H_free_);
-      if (llt_.info() != Eigen::Success) return false;
-      llt_.solveInPlace(rhs_);
-      for (Eigen::Index a = 0; a < nf; ++a) {
-        const double v = rhs_[a];
-        if (!(v >= lb[free_[a]] && v <= ub[free_[a]])) return false;
-        x_[free_[a]] = v;
-      }
-    }
-    for (Eigen::Index i = 0; i < n; ++i) {
-      if (active_[i] == 0) continue;
-      const double gradient = H.row(i).dot(x) + g[i];
-      if (!(active_[i] < 0 ? gradient >= 0.0 : gradient <= 0.0)) return false;
-    }
-    return true;
-  }
-
-  // Which bounds the step dq (clipped into the box) holds: box_guess's next guess.
+  // Which bounds the step dq (clipped into the box) holds: the next tick's guess (BoxGuess).
   void remember_active(const double *dq) {
     const double *lb = lb_buf_.data(), *ub = ub_buf_.data();
     active_.resize(size_t(nv_));
@@ -935,8 +973,8 @@ class StackKernel : public TaskRows {
   static constexpr double ACTIVE_TOLERANCE = 1e-9;  // a step this near a bound holds it
 
  public:
-  bool guess_ = true;   // box_guess tried first (false: daqp solves every box-only tick)
-  size_t guessed_ = 0;  // box-only ticks box_guess solved
+  bool guess_ = true;   // BoxGuess tried first (false: daqp solves every tick)
+  size_t guessed_ = 0;  // ticks the guess solved
   int last_flag_ = 0;   // daqp's exitflag of the last step (stack_step)
  private:
 
@@ -968,12 +1006,8 @@ class StackKernel : public TaskRows {
   bool bounds_ = false;
   Eigen::VectorXd difference_;
   std::vector<double> x_;       // solve's scratch: daqp's solution
-  // box_guess': the last box-only step's active bounds (-1 lower, 1 upper, 0 free), scratch
-  std::vector<int> active_;
-  std::vector<Eigen::Index> free_;
-  Eigen::MatrixXd H_free_;
-  Eigen::VectorXd rhs_;
-  Eigen::LLT<Eigen::MatrixXd> llt_;
+  std::vector<int> active_;  // the last step's active bounds (-1 lower, 1 upper, 0 free)
+  BoxGuess box_;
   // bind_rows': the rows the kernel writes, their buffers, the step-end check
   std::vector<BoundContact> bound_;
   std::vector<BoundPolygon> bound_polygons_;
