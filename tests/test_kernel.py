@@ -480,21 +480,27 @@ def _talos_reach(robot, hierarchical: bool, one_call: bool, ticks: int = 40, lif
 
 
 @needs_kernel
-def test_a_box_tick_that_guesses_its_active_bounds_takes_daqps_steps(monkeypatch, robots):
-    """A box-only tick first tries the bounds the last step held (kept only where the KKT
-    conditions hold): TALOS reaching past its arm's limits on weighted feet, each tick's step
-    equals daqp's (the same stack with the guess off) to round-off; the guess decides many
-    ticks, daqp the others (a bound that comes or goes)."""
+@pytest.mark.parametrize("contacts", [False, True])
+def test_a_tick_that_guesses_its_active_bounds_takes_daqps_steps(monkeypatch, robots,
+                                                                 contacts):
+    """A tick first tries the bounds the last step held (kept only where the KKT conditions
+    hold; with contacts, on the QP their equality rows reduce to, its rows all inactive):
+    TALOS reaching past its arm's limits on weighted feet, or on hard sole contacts with the
+    support polygon, each tick's step equals daqp's (the same stack with the guess off) to
+    round-off; the guess decides many ticks, daqp the others (a bound that comes or goes)."""
     robot = robots("talos")
     monkeypatch.setenv("WBIK_KERNEL", "1")
+    soles = ("left_sole_link", "right_sole_link")
     hand = wbik.FrameTask(robot, "gripper_right_base_link", 10.0, 1.0)
-    feet = [wbik.FrameTask(robot, f, 100.0, 100.0) for f in ("left_sole_link",
-                                                             "right_sole_link")]
-    tasks = [hand, *feet, wbik.ComTask(robot, 1.0), wbik.PostureTask(robot, 1e-3)]
+    feet = [] if contacts else [wbik.FrameTask(robot, f, 100.0, 100.0) for f in soles]
+    tasks = [hand, *feet, wbik.ComTask(robot, 1.0, axes="z" if contacts else "xyz"),
+             wbik.PostureTask(robot, 1e-3)]
     solvers = {}
     for guess in (True, False):
+        held = [wbik.Contact(robot, f) for f in soles] if contacts else []
+        polygon = [wbik.SupportPolygon(held, margin=0.02)] if contacts else []
         stack = wbik.Stack(robot.nv, tasks, [wbik.ConfigurationLimit(robot),
-                                             wbik.VelocityLimit(robot)])
+                                             wbik.VelocityLimit(robot), *held, *polygon])
         solvers[guess] = wbik.WeightedSolver(stack)
         assert solvers[guess]._one_call is not None
         stack._kernel.guess_active_bounds = guess
@@ -502,8 +508,10 @@ def test_a_box_tick_that_guesses_its_active_bounds_takes_daqps_steps(monkeypatch
     for t in tasks:
         t.set_target_from_configuration(conf)
     start, held, worst = hand.target.translation.copy(), 0, 0.0
-    for k in range(160):  # 0.6 m away in 1 s, then held there
-        reach = start + min(1.0, k / 100) * np.array([0.5, -0.3, 0.2])
+    # up and out (the support polygon would stop a reach forward before any joint limit)
+    away = np.array([0.1, -0.5, 0.6] if contacts else [0.5, -0.3, 0.2])
+    for k in range(160):  # 0.6 m or more away in 1 s, then held there
+        reach = start + min(1.0, k / 100) * away
         hand.set_target(pin.SE3(hand.target.rotation, reach))
         dq, reference = (solvers[guess].solve(conf, 0.01) for guess in (True, False))
         assert solvers[True].report.ok and solvers[False].report.ok
@@ -512,7 +520,8 @@ def test_a_box_tick_that_guesses_its_active_bounds_takes_daqps_steps(monkeypatch
         held += int(np.any(dq == qp.lb) or np.any(dq == qp.ub))
         conf.integrate(dq)
     guessed = solvers[True].stack._kernel.guessed
-    assert solvers[False].stack._kernel.guessed == 0 and 30 <= guessed < held
+    assert solvers[False].stack._kernel.guessed == 0
+    assert (10 if contacts else 30) <= guessed < held
     assert worst <= 1e-12
 
 
