@@ -1023,8 +1023,9 @@ class StackKernel : public TaskRows {
 // HierarchicalSolver's levels in one call (wbik/solvers/hierarchical.py gives the method,
 // which this mirrors): level k's QP (its StackKernel's H and g) under the box, the general
 // rows and, below the top, the equalities A_j dq = A_j dq_{k-1} of the levels j above (their
-// dense rows and their diagonal tasks' rows, the zero rows left out), conditioned by
-// H + rho E^T E and g - rho E^T f; each solved by Daqp.solve_rows.
+// dense rows and their diagonal tasks' rows, the zero rows left out), eliminated on the
+// level's own H and g (Daqp.reduce), or where that does not apply conditioned by
+// H + rho E^T E and g - rho E^T f and solved by Daqp.solve_rows.
 class Hierarchy {
  public:
   // levels: their StackKernels; diagonal_rows: each level's constant rows sqrt(W) I[selection]
@@ -1168,13 +1169,18 @@ class Integrator {
 
   // A new q array, or None when q (+) v is not finite (then nothing is changed).
   nb::object operator()(Values q, Values v) {
-    if (q.size() != size_t(model_.nq) || v.size() != size_t(model_.nv))
-      throw nb::value_error("Integrator: q or v of the wrong size");
+    if (v.size() != size_t(model_.nv)) throw nb::value_error("Integrator: v of the wrong size");
+    return take(q, v.data());
+  }
+
+  // the same with v as nv raw values
+  nb::object take(Values q, const double *v) {
+    if (q.size() != size_t(model_.nq)) throw nb::value_error("Integrator: q of the wrong size");
     const Eigen::Map<const Eigen::VectorXd> q0(q.data(), model_.nq);
     double *out;
     nb::object q_new = new_vector(size_t(model_.nq), out);
     Eigen::Map<Eigen::VectorXd> q1(out, model_.nq);
-    pinocchio::integrate(model_, q0, Eigen::Map<const Eigen::VectorXd>(v.data(), model_.nv), q1);
+    pinocchio::integrate(model_, q0, Eigen::Map<const Eigen::VectorXd>(v, model_.nv), q1);
     if (!std::isfinite(q1.squaredNorm())) return nb::none();
     for (size_t i = 0; i < limited_.size(); ++i) {
       const Eigen::Index k = limited_[i];
@@ -1197,12 +1203,11 @@ class Integrator {
 // Integrator (q (+) dq, the clamp, the kinematics pass into its data): the new q, or None when
 // there is none (the kernel's last_flag: daqp's exitflag <= 0, or 0 for a step that is not
 // finite, dq untouched; > 0 when q (+) dq is not finite, dq written).
-nb::object stack_step(StackKernel &kernel, nb::handle conf, double dt, Daqp &daqp,
-                      nb::handle dq_obj, Integrator &integrate) {
-  Buffer dq = nb::cast<Buffer>(dq_obj);
+nb::object stack_step(StackKernel &kernel, nb::handle conf, double dt, Daqp &daqp, Buffer dq,
+                      Integrator &integrate) {
   kernel.last_flag_ = kernel.solve(conf, dt, daqp, dq);
   if (kernel.last_flag_ <= 0) return nb::none();
-  return integrate(nb::cast<Values>(conf.attr("q")), nb::cast<Values>(nb::handle(dq_obj)));
+  return integrate.take(nb::cast<Values>(conf.attr("q")), dq.data());
 }
 
 // contact_error's e as a new array (Contact.residual), J written.

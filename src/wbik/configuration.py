@@ -86,6 +86,12 @@ class Configuration:
         self._com_ready = False
         self.stamp = next(_PASSES)
 
+    def integrated_to(self, q: np.ndarray) -> None:
+        """Take q from this configuration's compiled integration (which did the kinematics
+        pass into data already; see integrate)."""
+        self.q = q
+        self.kinematics_updated()
+
     def frame_pose(self, frame_id: int) -> pin.SE3:
         """Placement of the frame in the world, T_world_frame (a reference into data)."""
         return self.oMf[frame_id]
@@ -124,8 +130,7 @@ class Configuration:
                 isinstance(v, np.ndarray) and v.dtype is _FLOAT and v.shape == self._nv:
             q_new = self._integrate(self.q, v)
             if q_new is not None:  # (else: not finite, the checks below say why)
-                self.q = q_new
-                self.kinematics_updated()
+                self.integrated_to(q_new)
                 return self.q
         if type(dt) is not float or dt != 1.0:
             dt = number(dt, "integrate's dt")

@@ -238,7 +238,7 @@ class Stack:
         eliminated first): daqp's exitflag (> 0: the step, clipped into the box, written into
         dq), or 0 when its solution was not finite. ``qp`` holds the tick's QP after, its
         rows included, for a caller that must solve it otherwise (elastic mode)."""
-        self.ready_compiled(conf, dt)
+        self._ready_compiled(conf, dt)
         if self._bindable:
             for c in self._versioned:  # a contact that just started holds its pose first
                 c.sync(conf)
@@ -256,7 +256,16 @@ class Stack:
         return self._kernel.solve_rows(conf, dt, daqp, dq, *rows.stacked, len(rows.C),
                                        RANK_TOLERANCE)
 
-    def ready_compiled(self, conf: Configuration, dt: float) -> None:
+    def step_compiled(self, conf: Configuration, dt: float, daqp, dq: np.ndarray):
+        """solve_compiled for a stack without general rows, the step then taken by conf's
+        integration in the same kernel call: (the new q, daqp's exitflag). q is None when there
+        is no step (flag <= 0, or 0 for one that is not finite; dq untouched) or when q (+) dq
+        is not finite (flag > 0, dq written). conf itself is left to the caller."""
+        self._ready_compiled(conf, dt)
+        q = self._kernel.step(conf, dt, daqp, dq, conf._integrate)
+        return q, 1 if q is not None else self._kernel.last_flag
+
+    def _ready_compiled(self, conf: Configuration, dt: float) -> None:
         """Before a kernel call that builds the tick: conf's robot checked, the rate box for
         this dt, no step-end error of an earlier tick."""
         if conf.robot is not self._robot:

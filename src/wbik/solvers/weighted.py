@@ -105,15 +105,12 @@ class WeightedSolver:
             check_dt(dt)
             self._dt = dt
         t0 = time.perf_counter()
-        stack.ready_compiled(conf, dt)
         dq = np.empty(stack.nv)
-        q = stack._kernel.step(conf, dt, self._one_step, dq, conf._integrate)
-        flag = 1 if q is not None else stack._kernel.last_flag
+        q, flag = stack.step_compiled(conf, dt, self._one_step, dq)
         self._record(flag > 0, dq, "failed" if flag < 0 else "failed: non-finite", {})
         self.report.solve_time = time.perf_counter() - t0
         if q is not None:
-            conf.q = q
-            conf.kinematics_updated()
+            conf.integrated_to(q)
         else:  # a failed tick's zero step (or the reason why q (+) dq is not finite)
             conf.integrate(self._dq)
         return self._dq.copy()
