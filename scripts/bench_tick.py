@@ -205,7 +205,8 @@ class WbikCollisionTick:
         if not coherent and scene._compiled is not None:  # (the scene's own narrow phase)
             scene._compiled = wbik.kernel.compiled.CollisionNarrow(
                 scene.model, scene.geometry, scene.geometry_data, scene._joint_a.tolist(),
-                scene._joint_b.tolist(), coherent=False)
+                scene._joint_b.tolist(), broad=scene._broad, unbounded=scene._unbounded,
+                coherent=False)
         self.hands = [(wbik.FrameTask(robot, h.frame, h.position_weight, h.orientation_weight,
                                       gain=h.gain), h) for h in sc.hands]
         tasks = [t for t, _ in self.hands]
@@ -325,8 +326,10 @@ def cost_split(name: str, backend: str, ticks: int, warmup: int) -> dict:
     return {
         "tick": us(total),
         "distances (all)": us(d_total),
-        "  broad phase (update+collide)": us(broad),
-        "  narrow phase + placements": us(d_total - broad - assemble),
+        # (the kernel's CollisionNarrow.near does the placements and both phases in one call)
+        **({} if scene.compiled else {"  broad phase (update+collide)": us(broad)}),
+        "  narrow phase + placements" + (" + broad phase" if scene.compiled else ""):
+            us(d_total - broad - assemble),
         "  distance Jacobian rows (_assemble)": us(assemble),
         # (distances' cached calls from limit_step are counted in distances: ~1 us)
         "collision rows() beyond distances": us(avoid.rows.total - d_total),

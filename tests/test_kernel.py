@@ -683,6 +683,41 @@ def test_collision_distances_and_rows_are_the_same_on_both_paths(monkeypatch, na
 
 
 @needs_kernel
+def test_the_collision_rows_bounds_are_the_same_on_both_paths():
+    """The damper's lower bounds: the kernel's equal the Python formula's bit for bit, over
+    distances above the aim, between it and d_s less the step check's tolerance (hold), and
+    deeper, with obstacles closing and opening pairs; and they mean what the damper says."""
+    from wbik.constraints.collision import damper_lower
+
+    rng = np.random.default_rng(5)
+    d = np.concatenate([rng.uniform(-0.03, 0.06, 400), [0.012, 0.0098, 0.01, -0.0]])
+    approach = rng.uniform(-0.5, 0.5, len(d))
+    args = (0.01, 1.3, 0.012, 0.0098, 0.01, 0.05)  # dt, gain, aim, hold, d_s, d_i
+    ours = kernel.compiled.damper_lower(d, approach, *args)
+    assert np.array_equal(ours, damper_lower(d, approach, *args))
+    dt, gain, aim, hold, ds, di = args
+    still = dt * approach
+    assert np.all(ours[d > aim] < still[d > aim])  # may close, down to the aim
+    between = (d >= hold) & (d < aim)
+    assert np.any(between) and np.array_equal(ours[between], still[between])
+    deep = d < hold
+    assert np.all(ours[deep] > still[deep])  # must open
+    assert np.isclose(damper_lower(np.array([di]), np.zeros(1), *args)[0], -dt * gain)
+
+
+@needs_kernel
+def test_the_kernels_broad_phase_must_be_on_the_scenes_geometry():
+    robot = load("panda")
+    ball = wbik.Obstacle("ball", "sphere", pin.SE3(np.eye(3), np.array([0.4, 0.0, 0.5])),
+                         radius=0.1)
+    one, other = (wbik.CollisionScene(robot, [ball]) for _ in range(2))
+    with pytest.raises(ValueError, match="another geometry"):
+        kernel.compiled.CollisionNarrow(one.model, one.geometry, one.geometry_data,
+                                        one._joint_a.tolist(), one._joint_b.tolist(),
+                                        broad=other._broad)
+
+
+@needs_kernel
 def test_the_collision_step_check_is_the_same_on_both_paths(monkeypatch):
     """CollisionAvoidance.limit_step (the step shortened so that no near pair ends inside
     its floor): the kernel's one call gives the Python path's fraction exactly, over TALOS

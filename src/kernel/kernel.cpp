@@ -22,10 +22,14 @@
 #include <pinocchio/algorithm/jacobian.hpp>
 #include <pinocchio/algorithm/joint-configuration.hpp>
 #include <pinocchio/algorithm/kinematics.hpp>
+#include <pinocchio/collision/broadphase-callbacks.hpp>
+#include <pinocchio/collision/broadphase-manager.hpp>
 #include <pinocchio/collision/collision.hpp>
 #include <pinocchio/collision/distance.hpp>
 #include <pinocchio/spatial/explog.hpp>
 #include <pinocchio/spatial/skew.hpp>
+
+#include <coal/broadphase/broadphase_dynamic_AABB_tree.h>
 
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
@@ -55,6 +59,7 @@ using Rotation = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
 // numpy arrays the Stack owns (C order), written in place
 using Buffer = nb::ndarray<double, nb::c_contig, nb::device::cpu>;
 using Values = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
+using Indices = nb::ndarray<const int64_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 using Flags = nb::ndarray<const int, nb::c_contig, nb::device::cpu>;
 
 namespace {
@@ -1511,18 +1516,28 @@ class IKFinish {
 class CollisionNarrow {
  public:
   // joint_a, joint_b: per pair of the geometry model, the joint carrying each geometry
+  // broad: the scene's broad-phase manager (a pin.BroadPhaseManager_DynamicAABBTree-
+  // CollisionManager on this geometry; None: no `near`); unbounded: the pairs it cannot
+  // see (a half-space's), candidates always
   // coherent: leave out the candidates proven out of range (see operator()); false: Coal's
   // margin test and distance for every candidate, as the Python path
   CollisionNarrow(nb::object model, nb::object geometry, nb::object geometry_data,
                   std::vector<Eigen::Index> joint_a, std::vector<Eigen::Index> joint_b,
-                  bool coherent)
-      : coherent_(coherent), objects_{model, geometry, geometry_data},
+                  nb::object broad, std::vector<Eigen::Index> unbounded, bool coherent)
+      : coherent_(coherent), objects_{model, geometry, geometry_data, broad},
         model_(wrapped<Model>(model, "a pin.Model")),
         geometry_(wrapped<pinocchio::GeometryModel>(geometry, "a pin.GeometryModel")),
         gdata_(wrapped<pinocchio::GeometryData>(geometry_data, "a pin.GeometryData")),
+        broad_(broad.is_none() ? nullptr : &wrapped<BroadPhase>(broad, "a pin.BroadPhaseManager_"
+                                                                       "DynamicAABBTreeCollisionManager")),
+        collect_(geometry_, gdata_), unbounded_(std::move(unbounded)),
         joint_a_(std::move(joint_a)), joint_b_(std::move(joint_b)), columns_(model_.njoints) {
     if (joint_a_.size() != geometry_.collisionPairs.size() || joint_b_.size() != joint_a_.size())
       throw nb::value_error("CollisionNarrow: one joint per side of every pair");
+    if (broad_ != nullptr && (&broad_->getGeometryModel() != &geometry_ ||
+                              &broad_->getGeometryData() != &gdata_))
+      throw nb::value_error("CollisionNarrow: the broad phase is on another geometry");
+    for (Eigen::Index k : unbounded_) checked_pair(k);
     for (const auto *joints : {&joint_a_, &joint_b_})
       for (Eigen::Index j : *joints)
         if (j < 0 || j >= Eigen::Index(model_.njoints))
@@ -1552,7 +1567,8 @@ class CollisionNarrow {
   // call. Otherwise Coal's distance decides; for a pair found out of range its GJK warm start
   // is put back as it was, so the pairs in range get the very numbers of the Python path
   // (which tests the others with Coal's margin test, leaving that warm start alone).
-  nb::tuple operator()(nb::handle data_obj, std::vector<Eigen::Index> candidates, double below) {
+  nb::tuple operator()(nb::handle data_obj, const std::vector<Eigen::Index> &candidates,
+                       double below) {
     const Data &data = wrapped<Data>(data_obj, "a pin.Data");
     found_.clear();
     skipped_ = 0;
@@ -1606,7 +1622,23 @@ class CollisionNarrow {
     return nb::make_tuple(pairs, ds, pas, pbs, ns, row_array);
   }
 
+  // CollisionScene.distances' whole pass at `data`'s kinematics: the geometry placements,
+  // the broad phase (its candidates, then the unbounded pairs), then operator() on them.
+  nb::tuple near(nb::handle data_obj, double below) {
+    if (broad_ == nullptr) throw nb::value_error("CollisionNarrow.near: built without a broad phase");
+    pinocchio::updateGeometryPlacements(model_, wrapped<Data>(data_obj, "a pin.Data"), geometry_,
+                                        gdata_);
+    broad_->update(false);
+    collect_.init();
+    broad_->collide(&collect_);
+    candidates_.assign(collect_.pair_indexes.begin(), collect_.pair_indexes.end());
+    candidates_.insert(candidates_.end(), unbounded_.begin(), unbounded_.end());
+    return (*this)(data_obj, candidates_, below);
+  }
+
   size_t skipped() const { return skipped_; }
+  // pairs the last limit_step checked (0: it left the geometry placements as they were)
+  size_t checked() const { return checked_.size(); }
 
   // The signed distance of each pair (indices of the geometry model's pairs), whatever it is,
   // at `data`'s kinematics: the geometry placements updated first. A new array.
@@ -1620,20 +1652,31 @@ class CollisionNarrow {
     return result;
   }
 
-  // CollisionAvoidance.limit_step's rule (which see) in one call: the fraction f of the step
-  // dq from q such that q (+) f dq keeps each near pair (indices) above its floor, given its
-  // distance `start` at q: 1 when the full step does, else the fraction at which the worst
-  // pair's interpolated distance meets its floor, less a tenth, if that holds, else 0. The
-  // trial configurations' kinematics go into the kernel's own Data; the geometry placements
-  // and Coal's results are left at the last trial, as pair_distances leaves them.
-  double limit_step(Values q, Values dq, std::vector<Eigen::Index> pairs, Values start,
-                    Values floor) {
-    const size_t n = pairs.size();
-    if (q.size() != size_t(model_.nq) || dq.size() != size_t(model_.nv) || start.size() != n ||
-        floor.size() != n)
+  // CollisionAvoidance.limit_step's rule (which see) in one call, over the pairs (indices) at
+  // distances d at q: those below `near` are checked, each against its floor min(d, floor).
+  // The fraction f of the step dq from q such that q (+) f dq keeps each checked pair above its
+  // floor: 1 when the full step does (or none is checked), else the fraction at which the
+  // worst pair's interpolated distance meets its floor, less a tenth, if that holds, else 0.
+  // The trial configurations' kinematics go into the kernel's own Data; the geometry
+  // placements and Coal's results are left at the last trial, as pair_distances leaves them.
+  double limit_step(Values q, Values dq, Indices all_pairs, Values d, double near,
+                    double floor) {
+    if (q.size() != size_t(model_.nq) || dq.size() != size_t(model_.nv) ||
+        d.size() != all_pairs.size())
       throw nb::value_error("CollisionNarrow.limit_step: arrays of inconsistent sizes");
-    for (Eigen::Index k : pairs) checked_pair(k);
-    const double *d0 = start.data(), *low = floor.data();
+    std::vector<Eigen::Index> &pairs = checked_;
+    start_.clear();
+    floor_at_.clear();
+    pairs.clear();
+    for (size_t i = 0; i < d.size(); ++i)
+      if (d.data()[i] < near) {
+        pairs.push_back(Eigen::Index(checked_pair(all_pairs.data()[i])));
+        start_.push_back(d.data()[i]);
+        floor_at_.push_back(std::min(d.data()[i], floor));
+      }
+    const size_t n = pairs.size();
+    if (n == 0) return 1.0;
+    const double *d0 = start_.data(), *low = floor_at_.data();
     end_.resize(n);
     distances_at(q, dq, 1.0, pairs);
     bool holds = true;
@@ -1699,11 +1742,18 @@ class CollisionNarrow {
   // default, with room)
   static constexpr double COHERENCE_SLACK = 1e-5;
 
+  using BroadPhase = pinocchio::BroadPhaseManagerTpl<coal::DynamicAABBTreeCollisionManager>;
+
   bool coherent_;
-  nb::object objects_[3];  // model, geometry, geometry data: kept alive
+  nb::object objects_[4];  // model, geometry, geometry data, broad phase: kept alive
   const Model &model_;
   const pinocchio::GeometryModel &geometry_;
   pinocchio::GeometryData &gdata_;
+  BroadPhase *broad_;
+  pinocchio::CollisionCallBackCollect collect_;  // the broad phase's candidates
+  std::vector<Eigen::Index> unbounded_, candidates_;
+  std::vector<Eigen::Index> checked_;     // limit_step's checked pairs,
+  std::vector<double> start_, floor_at_;  // their distances at q and their floors
   std::vector<Eigen::Index> joint_a_, joint_b_;
   std::vector<std::vector<Eigen::Index>> columns_;  // per joint: the velocity columns moving it
   std::vector<pinocchio::PairIndex> found_;         // scratch
@@ -1715,6 +1765,25 @@ class CollisionNarrow {
   Eigen::VectorXd trial_q_;
   std::vector<double> end_;  // limit_step's distances at the trial configuration
 };
+
+// CollisionAvoidance.rows' lower bounds (wbik/constraints/collision.py, damper_lower, gives
+// the formula), a new array: per pair at distance d closing by itself at `approach`,
+// dt (approach - gain gap / (influence - aim)), the gap d - aim above the aim, 0 down to
+// `hold`, d - safety below.
+nb::object damper_lower(Values d, Values approach, double dt, double gain, double aim,
+                        double hold, double safety, double influence) {
+  const size_t n = d.size();
+  if (approach.size() != n) throw nb::value_error("damper_lower: arrays of inconsistent sizes");
+  double *out;
+  nb::object result = new_vector(n, out);
+  const double span = influence - aim;
+  for (size_t i = 0; i < n; ++i) {
+    const double di = d.data()[i];
+    const double gap = di >= aim ? di - aim : di >= hold ? 0.0 : di - safety;
+    out[i] = dt * (approach.data()[i] - gain * gap / span);
+  }
+  return result;
+}
 
 // out = x clipped into [lb, ub]; false (out untouched) when x holds NaN or infinity.
 bool clip(Values x, Values lb, Values ub, Buffer out) {
@@ -1742,18 +1811,24 @@ NB_MODULE(_kernel, m) {
   m.def("checked_pose", &checked_pose, nb::arg("pose").none(), nb::arg("tolerance"),
         nb::arg("largest"));
   m.def("clip", &clip, nb::arg("x"), nb::arg("lb"), nb::arg("ub"), nb::arg("out"));
+  m.def("damper_lower", &damper_lower, nb::arg("d"), nb::arg("approach"), nb::arg("dt"),
+        nb::arg("gain"), nb::arg("aim"), nb::arg("hold"), nb::arg("safety"),
+        nb::arg("influence"));
   nb::class_<CollisionNarrow>(m, "CollisionNarrow")
       .def(nb::init<nb::object, nb::object, nb::object, std::vector<Eigen::Index>,
-                    std::vector<Eigen::Index>, bool>(),
+                    std::vector<Eigen::Index>, nb::object, std::vector<Eigen::Index>, bool>(),
            nb::arg("model"), nb::arg("geometry"), nb::arg("geometry_data"), nb::arg("joint_a"),
-           nb::arg("joint_b"), nb::arg("coherent") = true)
+           nb::arg("joint_b"), nb::arg("broad") = nb::none(),
+           nb::arg("unbounded") = std::vector<Eigen::Index>(), nb::arg("coherent") = true)
       .def("__call__", &CollisionNarrow::operator(), nb::arg("data"), nb::arg("candidates"),
            nb::arg("below"))
+      .def("near", &CollisionNarrow::near, nb::arg("data"), nb::arg("below"))
       .def("pair_distances", &CollisionNarrow::pair_distances, nb::arg("data"),
            nb::arg("pairs"))
       .def("limit_step", &CollisionNarrow::limit_step, nb::arg("q"), nb::arg("dq"),
-           nb::arg("pairs"), nb::arg("start"), nb::arg("floor"))
-      .def_prop_ro("skipped", &CollisionNarrow::skipped);
+           nb::arg("pairs"), nb::arg("d"), nb::arg("near"), nb::arg("floor"))
+      .def_prop_ro("skipped", &CollisionNarrow::skipped)
+      .def_prop_ro("checked", &CollisionNarrow::checked);
   nb::class_<IKStep>(m, "IKStep")
       .def(nb::init<Values, std::vector<Eigen::Index>, Values, Values, double, double>(),
            nb::arg("sqrt_w"), nb::arg("q_of_v"), nb::arg("lower"), nb::arg("upper"),

@@ -147,12 +147,18 @@ class CollisionScene:
                 support[j, i:i + n] = 1.0
                 k = self.model.parents[k]
         self._support = support
-        # the narrow phase and the rows in the kernel (None on the Python path)
+        # the placements, broad and narrow phase and the rows in the kernel (None on the
+        # Python path)
         self._compiled = None if not kernel.active() else kernel.compiled.CollisionNarrow(
             self.model, geometry, self.geometry_data, self._joint_a.tolist(),
-            self._joint_b.tolist())
+            self._joint_b.tolist(), broad=self._broad, unbounded=self._unbounded)
         self._cache_key = None
         self.last: Distances | None = None
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the kernel computes this scene's distances (else the Python path)."""
+        return self._compiled is not None
 
     # ---- names ---------------------------------------------------------------------------
     def pair_index(self, name: str) -> int:
@@ -189,16 +195,18 @@ class CollisionScene:
         key = conf.stamp
         if key == self._cache_key and not moved and self.last is not None:
             return self.last
-        model, data, geometry, gdata = self.model, conf.data, self.geometry, self.geometry_data
-        pin.updateGeometryPlacements(model, data, geometry, gdata)
-        self._broad.update(False)
-        callback = pin.CollisionCallBackCollect(geometry, gdata, False)
-        self._broad.collide(callback)
-        candidates = (*callback.pair_indexes, *self._unbounded)
-        if self._compiled is not None:  # (with temporal coherence: docs/kernel.md)
-            self.last = self._with_approach(*self._compiled(data, candidates,
-                                                            self.influence_distance))
+        if self._compiled is not None:  # the same passes in one call, with temporal
+            # coherence (docs/kernel.md)
+            self.last = self._with_approach(*self._compiled.near(conf.data,
+                                                                 self.influence_distance))
         else:
+            model, data, geometry, gdata = (self.model, conf.data, self.geometry,
+                                            self.geometry_data)
+            pin.updateGeometryPlacements(model, data, geometry, gdata)
+            self._broad.update(False)
+            callback = pin.CollisionCallBackCollect(geometry, gdata, False)
+            self._broad.collide(callback)
+            candidates = (*callback.pair_indexes, *self._unbounded)
             # Coal's collision test with the security margin d_i says exactly which
             # candidates are within d_i (tested), at about a third of a distance's cost
             collide = pin.computeCollision
@@ -217,15 +225,17 @@ class CollisionScene:
         pin.updateGeometryPlacements(self.model, conf.data, geometry, gdata)
         return np.array([distance(geometry, gdata, int(k)).min_distance for k in pairs])
 
-    def compiled_limit_step(self, conf: Configuration, dq: np.ndarray, pairs: np.ndarray,
-                            start: np.ndarray, floor: np.ndarray) -> float | None:
-        """``CollisionAvoidance.limit_step``'s fraction of dq for these near pairs (their
-        distances ``start`` at conf, their floors), its trial kinematics and distances in one
-        kernel call; None on the Python path."""
+    def compiled_limit_step(self, conf: Configuration, dq: np.ndarray, D: Distances,
+                            near: float, floor: float) -> float | None:
+        """``CollisionAvoidance.limit_step``'s fraction of dq for the pairs of D (at conf)
+        nearer than ``near``, each with the floor min(d, floor): their selection, trial
+        kinematics and distances in one kernel call; None on the Python path."""
         if self._compiled is None:
             return None
-        self._cache_key = None  # the placements end at a trial configuration
-        return self._compiled.limit_step(conf.q, dq, pairs.tolist(), start, floor)
+        fraction = self._compiled.limit_step(conf.q, dq, D.pair, D.d, near, floor)
+        if self._compiled.checked:  # the placements end at a trial configuration
+            self._cache_key = None
+        return fraction
 
     def _narrow(self, conf, candidates, below) -> Distances:
         """Coal's distance for each candidate pair (placements up to date); those below
@@ -262,7 +272,8 @@ class CollisionScene:
     def _with_approach(self, pair, d, pa, pb, n, rows) -> Distances:
         """The Distances, with the rate at which moving obstacles close their pairs."""
         approach = np.zeros(len(pair))
-        for i, k in enumerate(pair) if self._obstacle_of else ():
+        moving = any(o.feedforward is not None for o in self.obstacles)
+        for i, k in enumerate(pair) if moving else ():
             obstacle = self._obstacle_of.get(self.pairs[k][1])
             if obstacle is not None and obstacle.feedforward is not None:
                 # an obstacle's own twist closes (or opens) the pair

@@ -27,6 +27,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from .. import kernel
 from ..collision.scene import CollisionScene
 from ..configuration import Configuration
 from ..errors import WbikError
@@ -36,6 +37,17 @@ DEFAULT_GAIN = 1.0  # m/s: the closing speed allowed at the influence distance
 ROW_MARGIN = 0.002  # m: the rows aim this far outside d_s, room for their linearisation error
 CHECK_BAND = 0.005  # m: pairs within d_s + this are checked at the end of each step
 STEP_TOLERANCE = 2e-4  # m a checked pair may end below d_s (solver and GJK tolerances)
+
+
+def damper_lower(d: np.ndarray, approach: np.ndarray, dt: float, gain: float, aim: float,
+                 hold: float, safety: float, influence: float) -> np.ndarray:
+    """The rows' lower bounds (m, over one tick of dt s) for pairs at distances d (m) that
+    moving obstacles close at ``approach`` (m/s): closing is allowed down to the aim; between
+    the aim and ``hold`` (d_s less the step check's tolerance, which lets a pair end that far
+    inside d_s) a pair may not close; deeper inside it must open (a pair there at the start,
+    or after a relaxed tick)."""
+    gap = np.where(d >= aim, d - aim, np.where(d >= hold, 0.0, d - safety))
+    return dt * (approach - gain * gap / (influence - aim))
 
 
 class CollisionAvoidance:
@@ -54,6 +66,8 @@ class CollisionAvoidance:
         self._rows = np.zeros((0, scene.model.nv))
         self._lower = np.zeros(0)
         self._trial = None  # a scratch Configuration for limit_step
+        self._damper = kernel.compiled.damper_lower if scene.compiled else damper_lower
+        self._upper = np.zeros(0)  # +inf, as many as the rows (a view of it)
 
     @property
     def aim(self) -> float:
@@ -78,16 +92,13 @@ class CollisionAvoidance:
             self.check_dt(dt)
         scene = self.scene
         D = scene.distances(conf)
-        ds, di, aim = scene.safety_distance, scene.influence_distance, self.aim
-        # Closing is allowed down to the aim. Between the aim and d_s less the step check's
-        # tolerance a pair may not close (the step check lets it end that far inside d_s);
-        # deeper inside it must open (a pair there at the start, or after a relaxed tick).
-        gap = np.where(D.d >= aim, D.d - aim,
-                       np.where(D.d >= ds - STEP_TOLERANCE, 0.0, D.d - ds))
-        self._rows = D.rows
-        self._lower = dt * (D.approach - self.gain * gap / (di - aim))
-        self._pairs = D.pair
-        return self._rows, self._lower, np.full(len(D), INF)
+        ds = scene.safety_distance
+        self._rows, self._pairs = D.rows, D.pair
+        self._lower = self._damper(D.d, D.approach, dt, self.gain, self.aim,
+                                   ds - STEP_TOLERANCE, ds, scene.influence_distance)
+        if len(self._upper) < len(D):
+            self._upper = np.full(2 * len(D), INF)
+        return self._rows, self._lower, self._upper[:len(D)]
 
     @property
     def labels(self) -> list[str]:
@@ -95,12 +106,6 @@ class CollisionAvoidance:
         names = self.scene.pair_names
         return [names[k] for k in self._pairs]
 
-    def _floor(self, D):
-        """The near pairs of D and the distance each may not end below: d_s less the
-        tolerance, or where it is if already deeper."""
-        ds = self.scene.safety_distance
-        near = np.flatnonzero(D.d < ds + CHECK_BAND)
-        return near, np.minimum(D.d[near], ds - STEP_TOLERANCE)
 
     def _at_end(self, conf, dq, pairs, fraction=1.0):
         if self._trial is None:
@@ -110,17 +115,21 @@ class CollisionAvoidance:
 
     def limit_step(self, conf: Configuration, dq: np.ndarray) -> float:
         """The fraction f of the step dq such that q (+) f dq keeps every near pair above its
-        floor (see ``_floor``): 1 when the full step does (or no pair is near); else the
+        floor: 1 when the full step does (or no pair is near); else the
         fraction at which the worst pair's distance, interpolated between the start and the
-        full step, meets its floor, less a tenth, if that holds; else 0."""
-        D = self.scene.distances(conf)
-        near, floor = self._floor(D)
+        full step, meets its floor, less a tenth, if that holds; else 0. A near pair is one
+        within CHECK_BAND of d_s; its floor is d_s less STEP_TOLERANCE, or where it is if
+        already deeper."""
+        D, ds = self.scene.distances(conf), self.scene.safety_distance
+        fraction = self.scene.compiled_limit_step(conf, dq, D, ds + CHECK_BAND,
+                                                  ds - STEP_TOLERANCE)
+        if fraction is not None:  # (the same rule, in the kernel)
+            return fraction
+        near = np.flatnonzero(D.d < ds + CHECK_BAND)
         if not len(near):
             return 1.0
         pairs, start = D.pair[near], D.d[near]
-        fraction = self.scene.compiled_limit_step(conf, dq, pairs, start, floor)
-        if fraction is not None:  # (the same rule, in the kernel)
-            return fraction
+        floor = np.minimum(start, ds - STEP_TOLERANCE)
         end = self._at_end(conf, dq, pairs)
         if np.all(end >= floor):
             return 1.0
