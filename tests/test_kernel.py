@@ -432,7 +432,8 @@ def test_a_weighted_tick_is_one_kernel_call_where_the_stack_allows_it(monkeypatc
             lb, ub = stack.qp.lb.copy(), stack.qp.ub.copy()
             rows += 0 if stack.qp.constraints is None else len(stack.qp.constraints.C)
             relaxed += bool(one.report.relaxed)
-            assert one.report.ok and np.array_equal(dq, apart.solve(conf, 0.01))
+            # (the same optimum: the kernel starts daqp from the last tick's active rows)
+            assert one.report.ok and np.max(np.abs(dq - apart.solve(conf, 0.01))) <= 1e-12
             assert one.report.relaxed == apart.report.relaxed
             assert np.all(dq >= lb) and np.all(dq <= ub) and np.any(dq == ub) | np.any(dq == lb)
         assert constraints is limits or rows > 0 and relaxed > 0
@@ -523,6 +524,44 @@ def test_a_tick_that_guesses_its_active_bounds_takes_daqps_steps(monkeypatch, ro
     assert solvers[False].stack._kernel.guessed == 0
     assert (10 if contacts else 30) <= guessed < held
     assert worst <= 1e-12
+
+
+@needs_kernel
+def test_a_collision_tick_started_from_the_last_active_rows_takes_daqps_steps(monkeypatch,
+                                                                           robots):
+    """daqp starts from the rows (by pair) and bounds the last step held: the panda pushing
+    its hand into a wall, each tick's step (after the step check) equals a cold daqp's (the
+    same stack, warm start off) to round-off, in far fewer daqp iterations."""
+    robot = robots("panda")
+    monkeypatch.setenv("WBIK_KERNEL", "1")
+    wall = wbik.Obstacle("wall", "box", pin.SE3(np.eye(3), np.array([0.52, 0.0, 0.55])),
+                         size=[0.04, 0.6, 0.6])
+    hand = wbik.FrameTask(robot, "panda_hand", 1.0, 0.1, gain=0.2)
+    tasks = [hand, wbik.PostureTask(robot, 1e-4)]
+    solvers = {}
+    for warm in (True, False):
+        scene = wbik.CollisionScene(robot, [wall])
+        stack = wbik.Stack(robot.nv, tasks, [wbik.ConfigurationLimit(robot),
+                                             wbik.VelocityLimit(robot),
+                                             wbik.CollisionAvoidance(scene)])
+        solvers[warm] = wbik.WeightedSolver(stack)
+        assert solvers[warm]._one_call is not None
+        stack._kernel.guess_active_bounds = warm
+    conf = wbik.Configuration(robot)
+    for t in tasks:
+        t.set_target_from_configuration(conf)
+    hand.set_target(pin.SE3(hand.target.rotation, hand.target.translation + [0.25, 0, 0]))
+    worst, active = 0.0, 0
+    for _ in range(300):
+        dq, reference = (solvers[warm].solve(conf, 0.005) for warm in (True, False))
+        assert solvers[True].report.ok and solvers[False].report.ok
+        worst = max(worst, np.max(np.abs(dq - reference)))
+        active += solvers[True].stack.constraints[-1].active_rows(dq) > 0
+        conf.integrate(dq)
+    iterations = {warm: solvers[warm]._one_call.iterations for warm in (True, False)}
+    assert active >= 100  # (the premise: the hand holds rows against the wall)
+    assert worst <= 1e-12
+    assert iterations[True] < 0.5 * iterations[False], iterations
 
 
 @needs_kernel

@@ -29,7 +29,9 @@
 #include <pinocchio/spatial/explog.hpp>
 #include <pinocchio/spatial/skew.hpp>
 
+#include <coal/BVH/BVH_model.h>
 #include <coal/broadphase/broadphase_dynamic_AABB_tree.h>
+#include <coal/shape/geometric_shapes.h>
 
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
@@ -256,11 +258,12 @@ class Daqp {
   //
   // active, guess: the bounds active at the last step (per coordinate) and a BoxGuess, which
   // first tries them on the reduced QP (its rows all inactive; `guessed` says whether it held).
+  // warm: solve_rows' (its n bounds, then the mc rows of C), daqp's start on the reduced QP.
   int reduce(const double *H, const double *g, const double *lbv, const double *ubv,
              const double *C, Eigen::Index mc, const double *lv, const double *uv,
              const double *E, Eigen::Index m, const double *f, Eigen::Index n,
              double rank_tolerance, double *x, const int *active = nullptr,
-             BoxGuess *guess = nullptr, bool *guessed = nullptr) {
+             BoxGuess *guess = nullptr, bool *guessed = nullptr, const int *warm = nullptr) {
     Eigen::Map<const RowMatrix> Hm(H, n, n), Em(E, m, n), Cm(C, mc, n);
     S_.clear();
     F_.clear();
@@ -338,8 +341,15 @@ class Daqp {
       lower_[nr + m + i] = lv[i] - Cx0[i];
     }
     sense_.assign(nr + rows, 0);
+    if (warm != nullptr) {  // (see solve_rows) on the reduced QP's constraints
+      for (Eigen::Index i = 0; i < nf; ++i) sense_[i] = warm[F_[i]];
+      for (Eigen::Index i = 0; i < k; ++i) sense_[nf + i] = warm[S_[m + i]];
+      for (Eigen::Index i = 0; i < m; ++i) sense_[nr + i] = warm[S_[i]];
+      for (Eigen::Index i = 0; i < mc; ++i) sense_[nr + m + i] = warm[n + i];
+    }
     z_.resize(nr);
     int flag = 0;
+    rows_lam_ = -1;  // (a guess that holds has every row inactive)
     if (guess) {  // the last step's active bounds, on the reduced coordinates
       active_.resize(nr);
       for (Eigen::Index i = 0; i < nf; ++i) active_[i] = active[F_[i]];
@@ -349,9 +359,11 @@ class Daqp {
                               upper_.data() + nr, rows, z_.data());
       if (*guessed) flag = 1;
     }
-    if (flag == 0)
+    if (flag == 0) {
       flag = solve(Hr_.data(), gr.data(), rows ? A_.data() : nullptr, upper_.data(),
                    lower_.data(), sense_.data(), int(nr), int(nr + rows), int(nr), z_.data());
+      rows_lam_ = nr + m;
+    }
     if (flag <= 0) return flag;
     for (Eigen::Index i = 0; i < nf; ++i) x[F_[i]] = z_[i];
     for (Eigen::Index i = 0; i < k; ++i) x[S_[m + i]] = z_[nf + i];
@@ -366,16 +378,23 @@ class Daqp {
   // (dependent rows, a failed reduced QP) all rows to daqp, the equalities of sense 5.
   // daqp's exitflag (> 0: x written).
   // active, guess, guessed: as reduce takes them.
+  // warm: daqp's starting working set for the whole QP (n + m senses: 1 at the upper bound, 3
+  // at the lower, else 0; the equalities' are left out), or none. daqp's dual active-set
+  // method adds them first and drops the ones the optimum does not hold: the same optimum
+  // (to round-off), in an iteration where the working set is right instead of one per
+  // constraint it activates. After a solve, rows_lam() holds the multipliers of the mi
+  // inequality rows (> 0 active at the upper bound, < 0 at the lower), or is null when none
+  // is active (the guess decided).
   int solve_rows(const double *H, const double *g, const double *lb, const double *ub,
                  const double *rows, const double *lower, const double *upper, size_t n,
                  size_t m, size_t mi, double rank_tolerance, double *x,
                  const int *active = nullptr, BoxGuess *guess = nullptr,
-                 bool *guessed = nullptr) {
+                 bool *guessed = nullptr, const int *warm = nullptr) {
     int flag = NOT_REDUCED;
     if (m > mi)
       flag = reduce(H, g, lb, ub, rows, Eigen::Index(mi), lower, upper, rows + mi * n,
                     Eigen::Index(m - mi), lower + mi, Eigen::Index(n), rank_tolerance, x,
-                    active, guess, guessed);
+                    active, guess, guessed, warm);
     if (flag > 0) return flag;
     bounds_upper_.resize(n + m);  // the box as simple bounds, then the rows
     bounds_lower_.resize(n + m);
@@ -383,11 +402,20 @@ class Daqp {
     std::copy_n(upper, m, bounds_upper_.begin() + n);
     std::copy_n(lb, n, bounds_lower_.begin());
     std::copy_n(lower, m, bounds_lower_.begin() + n);
-    rows_sense_.assign(n + m, 0);
+    if (warm != nullptr)
+      rows_sense_.assign(warm, warm + n + m);
+    else
+      rows_sense_.assign(n + m, 0);
     std::fill(rows_sense_.begin() + n + mi, rows_sense_.end(), 5);
-    return solve(H, g, m ? rows : nullptr, bounds_upper_.data(), bounds_lower_.data(),
+    flag = solve(H, g, m ? rows : nullptr, bounds_upper_.data(), bounds_lower_.data(),
                  rows_sense_.data(), int(n), int(n + m), int(n), x);
+    rows_lam_ = Eigen::Index(n);
+    return flag;
   }
+
+  const double *rows_lam() const { return rows_lam_ < 0 ? nullptr : lam_.data() + rows_lam_; }
+  size_t iterations() const { return iterations_; }  // daqp's, over every solve so far
+  const double *lam() const { return lam_.data(); }
 
   // daqp's exitflag (> 0: solved, x written).
   int solve(const double *H, const double *g, const double *A, const double *upper,
@@ -400,12 +428,15 @@ class Daqp {
     result.x = x;
     result.lam = lam_.data();
     daqp_quadprog(&result, &problem, &settings_);
+    iterations_ += size_t(std::max(result.iter, 0));
     return result.exitflag;
   }
 
  private:
   DAQPSettings settings_;
-  std::vector<double> lam_;  // the multipliers (unused)
+  std::vector<double> lam_;  // the multipliers of the last solve
+  Eigen::Index rows_lam_ = -1;  // (see solve_rows) where in lam_, or -1
+  size_t iterations_ = 0;
   // reduced's work: the involved and free coordinates, the LU, the reduced problem
   std::vector<Eigen::Index> S_, F_;
   Eigen::MatrixXd lu_, W_, H_SS_, H_FS_, C_S_, HZ_;
@@ -746,14 +777,22 @@ class StackKernel : public TaskRows {
   // the first mi inequalities and the others equalities (lower = upper): the equalities
   // eliminated first (Daqp.reduce), else (dependent rows, or a failed reduced QP) all rows
   // to daqp as DaqpBackend.solve_stacked gives them; the step clipped into the box into dq.
+  // keys: each row's identity (ConstraintRows.keys), which daqp's warm start follows from
+  // tick to tick (solve_built), or None.
   int solve_rows(nb::handle conf, double dt, Daqp &daqp, Buffer dq, Values rows, Values lower,
-                 Values upper, size_t mi, double rank_tolerance) {
+                 Values upper, size_t mi, double rank_tolerance, nb::object keys) {
     const size_t n = size_t(nv_), m = lower.size();
     if (dq.size() != n || rows.size() != m * n || upper.size() != m || mi > m)
       throw nb::value_error("StackKernel.solve_rows: arrays of inconsistent shapes");
+    const int64_t *key = nullptr;
+    if (!keys.is_none()) {
+      Indices k = nb::cast<Indices>(keys);
+      if (k.size() != m) throw nb::value_error("StackKernel.solve_rows: one key per row");
+      key = k.data();  // (keys holds the array)
+    }
     build(conf, dt);
     return solve_built(daqp, rows.data(), lower.data(), upper.data(), m, mi, rank_tolerance,
-                       dq.data());
+                       dq.data(), key);
   }
 
   // Rows the kernel writes itself each tick (Stack._bind_rows, for one layout of the rows:
@@ -943,8 +982,14 @@ class StackKernel : public TaskRows {
   }
 
   // daqp on the built QP and the rows (Daqp.solve_rows); the step clipped into dq.
+  //
+  // The last step's active set starts daqp when the guess does not decide the tick (see
+  // Daqp.solve_rows' warm): its bounds, and its active rows by key (the rows of one
+  // collision pair, one polygon edge keep theirs from tick to tick; key null: rows
+  // unknown).
   int solve_built(Daqp &daqp, const double *rows, const double *lower, const double *upper,
-                  size_t m, size_t mi, double rank_tolerance, double *dq) {
+                  size_t m, size_t mi, double rank_tolerance, double *dq,
+                  const int64_t *key = nullptr) {
     const size_t n = size_t(nv_);
     x_.resize(n);
     const bool known = guess_ && active_.size() == n;  // the last step's active bounds
@@ -956,16 +1001,50 @@ class StackKernel : public TaskRows {
       guessed = true;
       flag = 1;
     } else {  // (with equality rows, the guess is tried on the QP they reduce to)
+      const int *warm = known ? warm_start(m, lower, upper, key) : nullptr;
       flag = daqp.solve_rows(H_buf_.data(), g_buf_.data(), lb_buf_.data(), ub_buf_.data(), rows,
                              lower, upper, n, m, mi, rank_tolerance, x_.data(),
                              known ? active_.data() : nullptr, known ? &box_ : nullptr,
-                             &guessed);
+                             &guessed, warm);
     }
     if (flag <= 0) return flag;
     if (!clip_into(x_.data(), lb_buf_.data(), ub_buf_.data(), dq, n)) return 0;
     guessed_ += guessed;
     remember_active(dq);
+    remember_rows(daqp, guessed ? 0 : mi, key);
     return flag;
+  }
+
+  // daqp's starting senses (Daqp.solve_rows' warm) for this tick's m rows (bounds lower,
+  // upper) with these keys (or none): the last step's active bounds and active rows, each
+  // where it has a bound.
+  const int *warm_start(size_t m, const double *lower, const double *upper, const int64_t *key) {
+    const size_t n = size_t(nv_);
+    const double *lb = lb_buf_.data(), *ub = ub_buf_.data();
+    warm_.assign(n + m, 0);
+    for (size_t i = 0; i < n; ++i)
+      warm_[i] = active_[i] < 0 ? sense_at(lb[i], 3) : active_[i] > 0 ? sense_at(ub[i], 1) : 0;
+    if (key != nullptr && !active_rows_.empty()) {
+      for (size_t j = 0; j < m; ++j) {
+        const auto at = std::lower_bound(active_rows_.begin(), active_rows_.end(),
+                                          std::make_pair(key[j], 0));
+        if (at != active_rows_.end() && at->first == key[j])
+          warm_[n + j] = sense_at(at->second == 3 ? lower[j] : upper[j], at->second);
+      }
+    }
+    return warm_.data();
+  }
+  // a bound at or beyond wbik's INF (wbik/qp.py) is no bound: never in a working set
+  static int sense_at(double bound, int sense) { return std::abs(bound) < 1e20 ? sense : 0; }
+
+  // The inequality rows (by key) the last solve holds at a bound: the next tick's warm start.
+  void remember_rows(const Daqp &daqp, size_t mi, const int64_t *key) {
+    active_rows_.clear();
+    const double *lam = daqp.rows_lam();
+    if (key == nullptr || lam == nullptr) return;
+    for (size_t j = 0; j < mi; ++j)
+      if (lam[j] != 0.0) active_rows_.emplace_back(key[j], lam[j] > 0.0 ? 1 : 3);
+    std::sort(active_rows_.begin(), active_rows_.end());
   }
 
   // Which bounds the step dq (clipped into the box) holds: the next tick's guess (BoxGuess).
@@ -1012,6 +1091,8 @@ class StackKernel : public TaskRows {
   Eigen::VectorXd difference_;
   std::vector<double> x_;       // solve's scratch: daqp's solution
   std::vector<int> active_;  // the last step's active bounds (-1 lower, 1 upper, 0 free)
+  std::vector<std::pair<int64_t, int>> active_rows_;  // ... and rows: (key, sense), sorted
+  std::vector<int> warm_;                              // daqp's starting senses (scratch)
   BoxGuess box_;
   // bind_rows': the rows the kernel writes, their buffers, the step-end check
   std::vector<BoundContact> bound_;
@@ -1544,14 +1625,8 @@ class CollisionNarrow {
           throw nb::value_error("CollisionNarrow: joint index out of range");
     for (pinocchio::JointIndex j = 1; j < pinocchio::JointIndex(model_.njoints); ++j)
       columns_[j] = joint_columns(model_, j);
-    // per geometry: how far its points reach from its frame's origin (its local AABB's
-    // farthest corner; infinite for a half-space)
-    for (const pinocchio::GeometryObject &object : geometry_.geometryObjects) {
-      object.geometry->computeLocalAABB();
-      const coal::AABB &box = object.geometry->aabb_local;
-      const Eigen::Vector3d reach = box.min_.cwiseAbs().cwiseMax(box.max_.cwiseAbs());
-      reach_.push_back(reach.allFinite() ? reach.norm() : INFINITY);
-    }
+    for (const pinocchio::GeometryObject &object : geometry_.geometryObjects)
+      extent_.push_back(extent(*object.geometry));
     const size_t pairs = geometry_.collisionPairs.size();
     floor_.assign(pairs, -INFINITY);
     placed_.resize(pairs);
@@ -1561,8 +1636,8 @@ class CollisionNarrow {
   // (geometry placements already updated): new arrays of K, K, K x 3 (three), K x nv.
   //
   // Temporal coherence: a pair's distance changes by no more than its two geometries' points
-  // move, and a point at r from its geometry's origin moves by at most |t - t0| + r |R - R0|
-  // (|R - R0|: the Frobenius norm bounds the spectral one). A candidate whose last computed
+  // move (in the world, or either in the other's frame), and a point within r of a centre c
+  // moves by at most |M c - M0 c| + r |R - R0| (see moved). A candidate whose last computed
   // distance, less that bound, is still at or above `below` is out of range without a Coal
   // call. Otherwise Coal's distance decides; for a pair found out of range its GJK warm start
   // is put back as it was, so the pairs in range get the very numbers of the Python path
@@ -1584,8 +1659,7 @@ class CollisionNarrow {
       const pinocchio::SE3 &Ma = gdata_.oMg[ids.first], &Mb = gdata_.oMg[ids.second];
       Placed &last = placed_[pair];
       if (floor_[pair] >= below &&
-          floor_[pair] - moved(Ma, last.a, reach_[ids.first]) -
-                  moved(Mb, last.b, reach_[ids.second]) >= below) {
+          moved_less(Ma, Mb, last, extent_[ids.first], extent_[ids.second], floor_[pair] - below)) {
         ++skipped_;
         continue;
       }
@@ -1727,17 +1801,58 @@ class CollisionNarrow {
     for (Eigen::Index c : columns_[joint]) row[c] += sign * w.dot(data.J.col(c));
   }
 
-  // how far any point of a geometry reaching `reach` from its origin moved from M0 to M (a
-  // half-space, of infinite reach: 0 when it stayed exactly in place, else infinity)
-  static double moved(const pinocchio::SE3 &M, const pinocchio::SE3 &M0, double reach) {
-    if (std::isinf(reach)) return M.isEqual(M0) ? 0.0 : INFINITY;
-    return (M.translation() - M0.translation()).norm() +
-           reach * (M.rotation() - M0.rotation()).norm();
-  }
-
   struct Placed {  // a pair's geometry placements when its distance was last computed
     pinocchio::SE3 a = pinocchio::SE3::Identity(), b = pinocchio::SE3::Identity();
   };
+  struct Extent {  // a geometry's points lie within `radius` of `centre` (its own frame)
+    Eigen::Vector3d centre;
+    double radius;  // infinite for a half-space
+  };
+
+  // The ball around the centre of the geometry's local AABB holding its vertices (a convex
+  // hull's or a mesh's), a sphere itself, else the AABB's corners.
+  static Extent extent(coal::CollisionGeometry &geometry) {
+    geometry.computeLocalAABB();
+    const coal::AABB &box = geometry.aabb_local;
+    const Eigen::Vector3d centre = 0.5 * (box.min_ + box.max_);
+    if (!centre.allFinite()) return {Eigen::Vector3d::Zero(), INFINITY};
+    const std::vector<coal::Vec3s> *points = nullptr;
+    if (const auto *convex = dynamic_cast<const coal::ConvexBase *>(&geometry))
+      points = convex->points.get();
+    else if (const auto *mesh = dynamic_cast<const coal::BVHModelBase *>(&geometry))
+      points = mesh->vertices.get();
+    else if (const auto *sphere = dynamic_cast<const coal::Sphere *>(&geometry))
+      return {Eigen::Vector3d::Zero(), sphere->radius};
+    if (points == nullptr || points->empty()) return {centre, (box.max_ - centre).norm()};
+    double radius = 0.0;
+    for (const coal::Vec3s &p : *points) radius = std::max(radius, (p - centre).norm());
+    return {centre, radius};
+  }
+
+  // ||R - R0|| (spectral norm: 2 sin(theta / 2) for the angle theta between them), which
+  // bounds how far a point at unit distance from the centre of rotation moves
+  static double turned(const Eigen::Matrix3d &R, const Eigen::Matrix3d &R0) {
+    return std::sqrt(std::max(0.0, 3.0 - (R.array() * R0.array()).sum()));
+  }
+
+  // how far any point of a geometry (extent e) moved from M0 to M: its centre's move plus its
+  // radius times the rotation's (a half-space: 0 when it stayed exactly in place, else
+  // infinity)
+  static double moved(const pinocchio::SE3 &M, const pinocchio::SE3 &M0, const Extent &e) {
+    if (std::isinf(e.radius)) return M.isEqual(M0) ? 0.0 : INFINITY;
+    return (M.act(e.centre) - M0.act(e.centre)).norm() + e.radius * turned(M.rotation(), M0.rotation());
+  }
+
+  // Whether the distance of a pair placed at Ma, Mb (extents ea, eb) changed by no more than
+  // `room` since `last`: it changes by no more than both geometries moved in the world, nor
+  // than either moved in the other's frame (what the distance depends on: less when both
+  // ride one moving body). The relative placements only when the first bound does not do.
+  static bool moved_less(const pinocchio::SE3 &Ma, const pinocchio::SE3 &Mb, const Placed &last,
+                         const Extent &ea, const Extent &eb, double room) {
+    if (moved(Ma, last.a, ea) + moved(Mb, last.b, eb) <= room) return true;
+    return moved(Ma.actInv(Mb), last.a.actInv(last.b), eb) <= room ||
+           moved(Mb.actInv(Ma), last.b.actInv(last.a), ea) <= room;
+  }
   // m: a computed distance may be this much above the true one (GJK's tolerance, 1e-6 by
   // default, with room)
   static constexpr double COHERENCE_SLACK = 1e-5;
@@ -1757,7 +1872,7 @@ class CollisionNarrow {
   std::vector<Eigen::Index> joint_a_, joint_b_;
   std::vector<std::vector<Eigen::Index>> columns_;  // per joint: the velocity columns moving it
   std::vector<pinocchio::PairIndex> found_;         // scratch
-  std::vector<double> reach_;   // per geometry (m)
+  std::vector<Extent> extent_;  // per geometry
   std::vector<double> floor_;   // per pair: a lower bound of its distance at placed_ (m)
   std::vector<Placed> placed_;  // per pair
   size_t skipped_ = 0;          // candidates of the last call left out by coherence
@@ -1853,7 +1968,8 @@ NB_MODULE(_kernel, m) {
            nb::arg("upper"), nb::arg("lower"), nb::arg("sense"))
       .def("reduced", &Daqp::reduced, nb::arg("H"), nb::arg("g"), nb::arg("lb"), nb::arg("ub"),
            nb::arg("C"), nb::arg("l"), nb::arg("u"), nb::arg("E"), nb::arg("f"),
-           nb::arg("rank_tolerance"));
+           nb::arg("rank_tolerance"))
+      .def_prop_ro("iterations", &Daqp::iterations);
   nb::class_<Hierarchy>(m, "Hierarchy")
       .def(nb::init<std::vector<nb::object>, std::vector<Values>, Buffer, Buffer, Buffer, double,
                     nb::object>(),
@@ -1895,7 +2011,7 @@ NB_MODULE(_kernel, m) {
       .def_ro("guessed", &StackKernel::guessed_)
       .def("solve_rows", &StackKernel::solve_rows, nb::arg("conf"), nb::arg("dt"),
            nb::arg("daqp"), nb::arg("dq"), nb::arg("rows"), nb::arg("lower"), nb::arg("upper"),
-           nb::arg("mi"), nb::arg("rank_tolerance"))
+           nb::arg("mi"), nb::arg("rank_tolerance"), nb::arg("keys") = nb::none())
       .def("bind_rows", &StackKernel::bind_rows, nb::arg("rows"), nb::arg("lower"),
            nb::arg("upper"), nb::arg("mi"), nb::arg("contacts"), nb::arg("contact_rows"),
            nb::arg("polygons"), nb::arg("polygon_rows"), nb::arg("jlog_identity"),

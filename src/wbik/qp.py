@@ -18,7 +18,9 @@ class ConstraintRows:
     (see ``solvers.elastic``). ``sources`` are the constraints that gave the rows, in order:
     their ``labels`` (``constraint/what``) name each row for reports. ``stacked``, when set,
     is the same rows as one block for back ends that take them so: ``([C; E], [l; f],
-    [u; f])``.
+    [u; f])``; ``keys``, when set, one identity per row of that block that stays with the row
+    from tick to tick (a collision pair's row keeps its key while the pair is in range): the
+    compiled kernel starts daqp from the rows active at the last tick by their keys.
     """
 
     C: np.ndarray
@@ -30,6 +32,7 @@ class ConstraintRows:
     relax_equality: np.ndarray  # bool per row of E
     sources: tuple = ()
     stacked: tuple | None = None
+    keys: np.ndarray | None = None
 
     @property
     def labels_inequality(self) -> list[str]:

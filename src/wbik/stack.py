@@ -30,6 +30,16 @@ from .solvers.nullspace import RANK_TOLERANCE
 from .tasks.base import Task, check_unique_names
 
 
+def _row_keys(keys: np.ndarray, slot: int, constraint) -> None:
+    """The keys of one constraint's rows (ConstraintRows.keys): its place in the stack
+    (slot) times 2^32 plus each row's id within it, ``constraint.row_ids`` when it names its
+    rows (a collision row: its pair), else the row's place."""
+    ids = getattr(constraint, "row_ids", None)
+    keys[:] = np.arange(len(keys)) if ids is None else ids
+    if slot:
+        keys += slot << 32
+
+
 class Stack:
     """Tasks (weighted against each other) and the constraints shared by all of them."""
 
@@ -175,18 +185,23 @@ class Stack:
         if entry is None:
             entry = self._row_buffers[key] = self._allocate_rows(ineq, eq)
         rows, A, lower, upper = entry
+        keys = None if self._kernel is None else rows.keys  # (read by the kernel only)
         start = 0
-        for C, low, up in ineq:
+        for slot, (c, (C, low, up)) in enumerate(zip(self._inequality, ineq)):
             end = start + len(C)
             A[start:end] = C
             lower[start:end] = low
             upper[start:end] = up
+            if keys is not None:
+                _row_keys(keys[start:end], slot, c)
             start = end
-        for E, f in eq:
+        for slot, (c, (E, f)) in enumerate(zip(self._equality, eq), len(self._inequality)):
             end = start + len(E)
             A[start:end] = E
             lower[start:end] = f
             upper[start:end] = f
+            if keys is not None:
+                _row_keys(keys[start:end], slot, c)
             start = end
         return rows
 
@@ -202,7 +217,7 @@ class Stack:
             + [np.zeros(0, dtype=bool)])
         rows = ConstraintRows(A[:mi], lower[:mi], upper[:mi], A[mi:], lower[mi:], relax[:mi],
                               relax[mi:], (*self._inequality, *self._equality),
-                              (A, lower, upper))
+                              (A, lower, upper), np.zeros(mi + me, dtype=np.int64))
         return rows, A, lower, upper
 
     def finish_step(self, conf: Configuration, dq: np.ndarray, lb: np.ndarray,
@@ -254,7 +269,7 @@ class Stack:
         if self._bindable:
             self._bind_rows(rows, key)
         return self._kernel.solve_rows(conf, dt, daqp, dq, *rows.stacked, len(rows.C),
-                                       RANK_TOLERANCE)
+                                       RANK_TOLERANCE, rows.keys)
 
     def step_compiled(self, conf: Configuration, dt: float, daqp, dq: np.ndarray):
         """solve_compiled for a stack without general rows, the step then taken by conf's

@@ -101,6 +101,12 @@ class CollisionAvoidance:
         return self._rows, self._lower, self._upper[:len(D)]
 
     @property
+    def row_ids(self) -> np.ndarray:
+        """The last tick's rows by pair (indices into ``scene.pairs``): a row's identity
+        across ticks (ConstraintRows.keys)."""
+        return self._pairs
+
+    @property
     def labels(self) -> list[str]:
         """The last tick's rows by pair name (``geometry_a/geometry_b``), for reports."""
         names = self.scene.pair_names
