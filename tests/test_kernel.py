@@ -443,7 +443,7 @@ def test_a_weighted_tick_is_one_kernel_call_where_the_stack_allows_it(monkeypatc
 
 
 def _talos_reach(robot, hierarchical: bool, one_call: bool, ticks: int = 40, lift=None,
-                 unreachable: bool = False):
+                 unreachable: bool = False, step: bool = False):
     """TALOS reaching forward with its right hand on two hard sole contacts (the left lets go
     at ``lift`` s; held 0.5 m up if ``unreachable``): weighted with the support polygon, or
     three levels (CoM, hand, posture). one_call=False: the tick built and solved apart (the
@@ -472,7 +472,10 @@ def _talos_reach(robot, hierarchical: bool, one_call: bool, ticks: int = 40, lif
         hand.set_target(pin.SE3(hand.target.rotation, start + [min(t, 0.4), -0.1 * t, 0.0]))
         for c in feet:
             c.update(t)
-        conf.integrate(solver.solve(conf, 0.01))
+        if step:
+            solver.step(conf, 0.01)
+        else:
+            conf.integrate(solver.solve(conf, 0.01))
         assert solver.report.ok
         relaxed += bool(solver.report.relaxed)
         out.append(conf.q.copy())
@@ -624,6 +627,35 @@ def test_contact_and_polygon_rows_written_by_the_kernel_give_the_same_run(monkey
     (one, _, relaxed), (apart, _, relaxed_apart) = (
         _talos_reach(robot, False, c, 10, 0.3, unreachable=True) for c in (True, False))
     assert relaxed == relaxed_apart == 10 and np.abs(one - apart).max() < 1e-12
+
+
+@needs_kernel
+def test_a_contact_tick_and_its_step_in_one_kernel_call_is_solve_then_integrate(monkeypatch,
+                                                                              robots):
+    """solver.step on contacts and a support polygon whose rows the kernel writes: the tick
+    and its integration in one call where the step needs no projection, else finished in
+    Python (a step that ends a contact off its pose, a contact that cannot hold, the rows
+    bound again when the left foot lifts): exactly solve then integrate, tick for tick."""
+    monkeypatch.setenv("WBIK_KERNEL", "1")
+    robot = robots("talos")
+    taken = []
+    original = wbik.Stack.step_bound_compiled
+
+    def spy(self, *args):
+        out = original(self, *args)
+        taken.append("unbound" if out is None else "taken" if out[0] is not None else
+                     "finished")
+        return out
+
+    monkeypatch.setattr(wbik.Stack, "step_bound_compiled", spy)
+    for ticks, unreachable in ((60, False), (8, True)):
+        (fused, _, relaxed), (apart, _, relaxed_apart) = (
+            _talos_reach(robot, False, True, ticks, 0.3, unreachable, step)
+            for step in (True, False))
+        assert relaxed == relaxed_apart == (8 if unreachable else 0)
+        assert np.array_equal(fused, apart)
+    assert {"unbound", "taken", "finished"} <= set(taken)
+    assert taken.count("taken") >= 20 and taken.count("finished") >= 10
 
 
 @needs_kernel

@@ -1296,6 +1296,18 @@ nb::object stack_step(StackKernel &kernel, nb::handle conf, double dt, Daqp &daq
   return integrate.take(nb::cast<Values>(conf.attr("q")), dq.data());
 }
 
+// A tick of solve_bound_rows, then, when it gives a step (last_flag_ > 0) that ends every
+// bound contact within `tolerance` of its pose (or there is no step-end check), the step
+// taken by conf's integration: the new q. None otherwise, or when q (+) dq is not finite:
+// then the caller finishes the tick from last_flag_ (dq written when > 0, step_end set).
+nb::object stack_step_bound_rows(StackKernel &kernel, nb::handle conf, double dt, Daqp &daqp,
+                                 Buffer dq, double rank_tolerance, double tolerance,
+                                 Integrator &integrate) {
+  kernel.last_flag_ = kernel.solve_bound_rows(conf, dt, daqp, dq, rank_tolerance);
+  if (kernel.last_flag_ <= 0 || !(kernel.step_end() <= tolerance)) return nb::none();
+  return integrate.take(nb::cast<Values>(conf.attr("q")), dq.data());
+}
+
 // contact_error's e as a new array (Contact.residual), J written.
 nb::object contact_residual(nb::handle conf, Eigen::Index frame, nb::handle pose, bool surface,
                             double jlog_identity, Buffer J) {
@@ -2018,6 +2030,9 @@ NB_MODULE(_kernel, m) {
            nb::arg("drift_cap"), nb::arg("step_data").none())
       .def("solve_bound_rows", &StackKernel::solve_bound_rows, nb::arg("conf"), nb::arg("dt"),
            nb::arg("daqp"), nb::arg("dq"), nb::arg("rank_tolerance"))
+      .def("step_bound_rows", &stack_step_bound_rows, nb::arg("conf"), nb::arg("dt"),
+           nb::arg("daqp"), nb::arg("dq"), nb::arg("rank_tolerance"), nb::arg("tolerance"),
+           nb::arg("integrate"))
       .def_prop_ro("step_end", &StackKernel::step_end)
       .def_prop_ro("writes_bounds", &StackKernel::writes_bounds);
 }

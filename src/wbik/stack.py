@@ -22,7 +22,8 @@ import numpy as np
 
 from . import kernel
 from .configuration import Configuration
-from .constraints.contact import DRIFT_CAP, JLOG_IDENTITY, Contact, StepEndCheck
+from .constraints.contact import (DRIFT_CAP, JLOG_IDENTITY, PROJECTION_TOLERANCE, Contact,
+                                  StepEndCheck)
 from .constraints.support import SupportPolygon
 from .errors import UnknownNameError, WbikError, number
 from .qp import INF, QP, ConstraintRows
@@ -254,22 +255,46 @@ class Stack:
         dq), or 0 when its solution was not finite. ``qp`` holds the tick's QP after, its
         rows included, for a caller that must solve it otherwise (elastic mode)."""
         self._ready_compiled(conf, dt)
-        if self._bindable:
-            for c in self._versioned:  # a contact that just started holds its pose first
-                c.sync(conf)
-            key = tuple([c.version for c in self._versioned])
-            if key == self._bound_key:  # the same rows as bound: the kernel writes them
-                flag = self._kernel.solve_bound_rows(conf, dt, daqp, dq, RANK_TOLERANCE)
-                if flag > 0:  # (else the step comes from elastic mode: checked in Python)
-                    self._step_end_worst = self._kernel.step_end
-                return flag
+        key = self._row_versions(conf)
+        if key is not None and key == self._bound_key:  # the kernel writes the bound rows
+            flag = self._kernel.solve_bound_rows(conf, dt, daqp, dq, RANK_TOLERANCE)
+            if flag > 0:  # (else the step comes from elastic mode: checked in Python)
+                self._step_end_worst = self._kernel.step_end
+            return flag
         rows = self.qp.constraints = self.constraint_rows(conf, dt)
         if rows is None:
             return self._kernel.solve(conf, dt, daqp, dq)
-        if self._bindable:
+        if key is not None:
             self._bind_rows(rows, key)
         return self._kernel.solve_rows(conf, dt, daqp, dq, *rows.stacked, len(rows.C),
                                        RANK_TOLERANCE, rows.keys)
+
+    def _row_versions(self, conf: Configuration) -> tuple | None:
+        """For a bindable stack, the versions of its contacts (a contact that just started
+        holds its pose first): the layout of the rows the kernel writes. None otherwise."""
+        if not self._bindable:
+            return None
+        for c in self._versioned:
+            c.sync(conf)
+        return tuple([c.version for c in self._versioned])
+
+    def step_bound_compiled(self, conf: Configuration, dt: float, daqp, dq: np.ndarray):
+        """solve_compiled for a tick whose rows the kernel writes itself (bound: contacts and
+        support polygons that did not switch), the step then taken by conf's integration in
+        the same call when it ends the contacts on their poses (no projection): (the new q,
+        daqp's exitflag). q is None when the caller must finish the tick (flag <= 0; or flag
+        > 0 with dq written and a step to project, or q (+) dq not finite); None (no call)
+        when the rows are not bound this tick (solve_compiled binds them)."""
+        self._ready_compiled(conf, dt)
+        key = self._row_versions(conf)
+        if key is None or key != self._bound_key:
+            return None
+        q = self._kernel.step_bound_rows(conf, dt, daqp, dq, RANK_TOLERANCE,
+                                         PROJECTION_TOLERANCE, conf._integrate)
+        flag = self._kernel.last_flag
+        if flag > 0:
+            self._step_end_worst = self._kernel.step_end
+        return q, flag
 
     def step_compiled(self, conf: Configuration, dt: float, daqp, dq: np.ndarray):
         """solve_compiled for a stack without general rows, the step then taken by conf's

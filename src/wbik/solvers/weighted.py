@@ -52,17 +52,29 @@ class WeightedSolver:
         # ... and take the step in that call too (step), when the stack has no general rows
         self._one_step = None if stack.has_rows else self._one_call
 
-    def solve(self, conf: Configuration, dt: float) -> np.ndarray:
-        """The step dq (tangent space, length nv) for one tick of length dt."""
+    def _checked(self, dt: float) -> None:
         if dt is not self._dt:  # (the same float object every tick: checked once)
             check_dt(dt)
             self._dt = dt
+
+    def solve(self, conf: Configuration, dt: float) -> np.ndarray:
+        """The step dq (tangent space, length nv) for one tick of length dt."""
+        self._checked(dt)
         t0 = time.perf_counter()
-        report, nv = self.report, self.stack.nv
-        dq = np.empty(nv)
-        relaxed, solved = {}, False
+        dq = np.empty(self.stack.nv)
+        flag = None
         if self._one_call is not None:  # build, solve and clip in one kernel call
             flag = self.stack.solve_compiled(conf, dt, self._one_call, dq)
+        return self._finish(conf, dt, flag, dq, t0)
+
+    def _finish(self, conf: Configuration, dt: float, flag: int | None, dq: np.ndarray,
+                t0: float) -> np.ndarray:
+        """The tick from the kernel's exitflag on (its step in dq when flag > 0; None: the
+        tick is built and solved here): elastic mode when its rows could not all hold, the
+        clip, the report, the step check; the step returned (a copy)."""
+        report = self.report
+        relaxed, solved = {}, False
+        if flag is not None:
             qp = self.stack.qp
             ok, status = flag > 0, "failed" if flag < 0 else "failed: non-finite"
             # rows that could not all hold (flag < 0): solved again below, relaxed
@@ -94,26 +106,40 @@ class WeightedSolver:
 
     def step(self, conf: Configuration, dt: float) -> np.ndarray:
         """Solve one tick and take its step: ``conf.integrate(self.solve(conf, dt))``, the
-        step dq returned. A stack without general rows on the kernel path does both in one
-        kernel call (``report.solve_time`` then includes the integration)."""
+        step dq returned. On the kernel path, a stack without general rows, or one whose
+        contact and support-polygon rows the kernel writes itself, does both in one kernel
+        call (``report.solve_time`` then includes the integration)."""
         stack = self.stack
-        if self._one_step is None or conf._integrate is None:
-            dq = self.solve(conf, dt)
-            conf.integrate(dq)
-            return dq
-        if dt is not self._dt:
-            check_dt(dt)
-            self._dt = dt
+        if self._one_call is None or conf._integrate is None:
+            return self._solve_then_integrate(conf, dt)
+        self._checked(dt)
         t0 = time.perf_counter()
         dq = np.empty(stack.nv)
-        q, flag = stack.step_compiled(conf, dt, self._one_step, dq)
-        self._record(flag > 0, dq, "failed" if flag < 0 else "failed: non-finite", {})
+        if self._one_step is not None:
+            q, flag = stack.step_compiled(conf, dt, self._one_step, dq)
+            self._record(flag > 0, dq, "failed" if flag < 0 else "failed: non-finite", {})
+        else:
+            taken = stack.step_bound_compiled(conf, dt, self._one_call, dq)
+            if taken is None:  # (rows not bound this tick)
+                return self._solve_then_integrate(conf, dt)
+            q, flag = taken
+            if q is None:  # the tick finished here, as solve would (the step not taken)
+                dq = self._finish(conf, dt, flag, dq, t0)
+                conf.integrate(dq)
+                return dq
+            self._record(True, dq, "", {})
+            self.report.step_fraction = 1.0
         self.report.solve_time = time.perf_counter() - t0
         if q is not None:
             conf.integrated_to(q)
         else:  # a failed tick's zero step (or the reason why q (+) dq is not finite)
             conf.integrate(self._dq)
         return self._dq.copy()
+
+    def _solve_then_integrate(self, conf: Configuration, dt: float) -> np.ndarray:
+        dq = self.solve(conf, dt)
+        conf.integrate(dq)
+        return dq
 
     def _record(self, ok: bool, dq: np.ndarray, status: str, relaxed: dict) -> None:
         """The tick's outcome: the step dq (ok), or a failure (status; a zero step)."""
