@@ -530,26 +530,37 @@ def test_a_tick_that_guesses_its_active_bounds_takes_daqps_steps(monkeypatch, ro
 
 
 @needs_kernel
+@pytest.mark.parametrize("hierarchical", [False, True])
 def test_a_collision_tick_started_from_the_last_active_rows_takes_daqps_steps(monkeypatch,
-                                                                           robots):
-    """daqp starts from the rows (by pair) and bounds the last step held: the panda pushing
-    its hand into a wall, each tick's step (after the step check) equals a cold daqp's (the
-    same stack, warm start off) to round-off, in far fewer daqp iterations."""
+                                                                           robots,
+                                                                           hierarchical):
+    """daqp starts from the rows (by pair) and bounds the last step held (each level's own,
+    in a hierarchy): the panda pushing its hand into a wall, each tick's step (after the
+    step check) equals a cold daqp's (the same stack, warm start off) to round-off, in far
+    fewer daqp iterations."""
     robot = robots("panda")
     monkeypatch.setenv("WBIK_KERNEL", "1")
     wall = wbik.Obstacle("wall", "box", pin.SE3(np.eye(3), np.array([0.52, 0.0, 0.55])),
                          size=[0.04, 0.6, 0.6])
     hand = wbik.FrameTask(robot, "panda_hand", 1.0, 0.1, gain=0.2)
-    tasks = [hand, wbik.PostureTask(robot, 1e-4)]
-    solvers = {}
+    tasks = [hand, wbik.PostureTask(robot, 1e-4, priority=int(hierarchical))]
+    solvers, daqp = {}, {}
     for warm in (True, False):
         scene = wbik.CollisionScene(robot, [wall])
         stack = wbik.Stack(robot.nv, tasks, [wbik.ConfigurationLimit(robot),
                                              wbik.VelocityLimit(robot),
                                              wbik.CollisionAvoidance(scene)])
-        solvers[warm] = wbik.WeightedSolver(stack)
-        assert solvers[warm]._one_call is not None
-        stack._kernel.guess_active_bounds = warm
+        if hierarchical:
+            solvers[warm] = wbik.HierarchicalSolver(stack)
+            daqp[warm] = solvers[warm]._daqp
+            assert solvers[warm]._compiled is not None and len(solvers[warm].level_stacks) == 2
+            for level in solvers[warm].level_stacks:
+                level._kernel.guess_active_bounds = warm
+        else:
+            solvers[warm] = wbik.WeightedSolver(stack)
+            daqp[warm] = solvers[warm]._one_call
+            assert daqp[warm] is not None
+            stack._kernel.guess_active_bounds = warm
     conf = wbik.Configuration(robot)
     for t in tasks:
         t.set_target_from_configuration(conf)
@@ -561,10 +572,12 @@ def test_a_collision_tick_started_from_the_last_active_rows_takes_daqps_steps(mo
         worst = max(worst, np.max(np.abs(dq - reference)))
         active += solvers[True].stack.constraints[-1].active_rows(dq) > 0
         conf.integrate(dq)
-    iterations = {warm: solvers[warm]._one_call.iterations for warm in (True, False)}
+    iterations = {warm: daqp[warm].iterations for warm in (True, False)}
     assert active >= 100  # (the premise: the hand holds rows against the wall)
-    assert worst <= 1e-12
-    assert iterations[True] < 0.5 * iterations[False], iterations
+    # (a lower level's QP, its posture weighed 1e-4, amplifies the round-off of the level
+    # above: 4e-11 seen)
+    assert worst <= (1e-10 if hierarchical else 1e-12)
+    assert iterations[True] < (0.75 if hierarchical else 0.5) * iterations[False], iterations
 
 
 @needs_kernel

@@ -1010,17 +1010,28 @@ class StackKernel : public TaskRows {
     if (flag <= 0) return flag;
     if (!clip_into(x_.data(), lb_buf_.data(), ub_buf_.data(), dq, n)) return 0;
     guessed_ += guessed;
-    remember_active(dq);
-    remember_rows(daqp, guessed ? 0 : mi, key);
+    remember(daqp, dq, lb_buf_.data(), ub_buf_.data(), guessed ? 0 : mi, key);
     return flag;
+  }
+
+  // The step dq's active set under the box [lb, ub] and the last solve's mi inequality rows:
+  // the next tick's guess and warm start.
+  void remember(const Daqp &daqp, const double *dq, const double *lb, const double *ub,
+                size_t mi, const int64_t *key) {
+    remember_active(dq, lb, ub);
+    remember_rows(daqp, mi, key);
   }
 
   // daqp's starting senses (Daqp.solve_rows' warm) for this tick's m rows (bounds lower,
   // upper) with these keys (or none): the last step's active bounds and active rows, each
   // where it has a bound.
   const int *warm_start(size_t m, const double *lower, const double *upper, const int64_t *key) {
+    return warm_start(lb_buf_.data(), ub_buf_.data(), m, lower, upper, key);
+  }
+  // (the same under the box [lb, ub])
+  const int *warm_start(const double *lb, const double *ub, size_t m, const double *lower,
+                        const double *upper, const int64_t *key) {
     const size_t n = size_t(nv_);
-    const double *lb = lb_buf_.data(), *ub = ub_buf_.data();
     warm_.assign(n + m, 0);
     for (size_t i = 0; i < n; ++i)
       warm_[i] = active_[i] < 0 ? sense_at(lb[i], 3) : active_[i] > 0 ? sense_at(ub[i], 1) : 0;
@@ -1048,8 +1059,7 @@ class StackKernel : public TaskRows {
   }
 
   // Which bounds the step dq (clipped into the box) holds: the next tick's guess (BoxGuess).
-  void remember_active(const double *dq) {
-    const double *lb = lb_buf_.data(), *ub = ub_buf_.data();
+  void remember_active(const double *dq, const double *lb, const double *ub) {
     active_.resize(size_t(nv_));
     for (Eigen::Index i = 0; i < nv_; ++i)
       active_[i] = dq[i] <= lb[i] + ACTIVE_TOLERANCE ? -1 : dq[i] >= ub[i] - ACTIVE_TOLERANCE ? 1 : 0;
@@ -1141,12 +1151,18 @@ class Hierarchy {
   // daqp's exitflag of the last level (> 0: every level solved, steps written), or that of
   // the first level that failed (<= 0; 0 also for a solution that is not finite): the
   // caller then solves the levels in Python (dropping a level, elastic mode).
+  //
+  // keys: the rows' keys (ConstraintRows.keys) or None. Each level's daqp starts from the
+  // bounds and rows that level held at the last tick (StackKernel.solve_built's warm start),
+  // unless the levels' guess_active_bounds is off.
   int solve(nb::handle conf, double dt, Daqp &daqp, nb::object rows_obj, nb::object lower_obj,
-            nb::object upper_obj, size_t mi, double rank_tolerance) {
+            nb::object upper_obj, size_t mi, double rank_tolerance, nb::object keys) {
     const Eigen::Index n = nv_;
     size_t m = 0;
     const double *rows = nullptr, *lower = nullptr, *upper = nullptr;
+    const int64_t *key = nullptr;
     Values rows_v, lower_v, upper_v;
+    Indices keys_v;
     if (!rows_obj.is_none()) {
       rows_v = nb::cast<Values>(rows_obj);
       lower_v = nb::cast<Values>(lower_obj);
@@ -1155,6 +1171,11 @@ class Hierarchy {
       if (rows_v.size() != m * size_t(n) || upper_v.size() != m || mi > m)
         throw nb::value_error("Hierarchy.solve: rows of inconsistent shapes");
       rows = rows_v.data(), lower = lower_v.data(), upper = upper_v.data();
+      if (!keys.is_none()) {
+        keys_v = nb::cast<Indices>(keys);
+        if (keys_v.size() != m) throw nb::value_error("Hierarchy.solve: one key per row");
+        key = keys_v.data();
+      }
     }
     if (box_) box_->write_box(conf);
     kept_.resize(0, n);
@@ -1166,9 +1187,17 @@ class Hierarchy {
       Eigen::Map<const RowMatrix> H(level.H_buf_.data(), n, n);
       Eigen::Map<const Eigen::VectorXd> g(level.g_buf_.data(), n);
       const Eigen::Index mk = kept_.rows();
+      // the level's last active set (n bounds, the rows), the levels' rows beyond: none
+      const bool known = level.guess_ && level.active_.size() == size_t(n);
+      if (known) {
+        level.warm_start(lb_.data(), ub_.data(), m, lower, upper, key);
+        level.warm_.resize(size_t(n) + m + size_t(mk), 0);
+      }
+      const int *warm = known ? level.warm_.data() : nullptr;
       if (mk == 0) {
         flag = daqp.solve_rows(H.data(), g.data(), lb_.data(), ub_.data(), rows, lower, upper,
-                               size_t(n), m, mi, rank_tolerance, x.data());
+                               size_t(n), m, mi, rank_tolerance, x.data(), nullptr, nullptr,
+                               nullptr, warm);
       } else {
         f_.noalias() = kept_ * x;  // (x: the level above's solution)
         // the rows: the inequalities, the general equalities, then the levels' above
@@ -1188,7 +1217,8 @@ class Hierarchy {
         // else the conditioned QP (HierarchicalSolver._solve_level, which this mirrors)
         flag = daqp.reduce(H.data(), g.data(), lb_.data(), ub_.data(), R_.data(), Eigen::Index(mi),
                            lower_.data(), upper_.data(), R_.data() + mi * size_t(n),
-                           Eigen::Index(mr - mi), lower_.data() + mi, n, rank_tolerance, x.data());
+                           Eigen::Index(mr - mi), lower_.data() + mi, n, rank_tolerance, x.data(),
+                           nullptr, nullptr, nullptr, warm);
         if (flag <= 0 || !std::isfinite(x.sum())) {
           H_ = H;
           H_.noalias() += conditioning_ * kept_.transpose() * kept_;
@@ -1196,11 +1226,12 @@ class Hierarchy {
           g_.noalias() -= conditioning_ * kept_.transpose() * f_;
           flag = daqp.solve_rows(H_.data(), g_.data(), lb_.data(), ub_.data(), R_.data(),
                                  lower_.data(), upper_.data(), size_t(n), mr, mi, rank_tolerance,
-                                 x.data());
+                                 x.data(), nullptr, nullptr, nullptr, warm);
         }
       }
       if (flag <= 0) return flag;
       if (!std::isfinite(x.sum())) return 0;
+      level.remember(daqp, x.data(), lb_.data(), ub_.data(), mi, key);
       Eigen::Map<Eigen::VectorXd>(steps_.data() + k * size_t(n), n) = x;
       if (k + 1 < kernels_.size()) keep(level, diagonal_[k]);
     }
@@ -1989,7 +2020,7 @@ NB_MODULE(_kernel, m) {
            nb::arg("steps"), nb::arg("conditioning"), nb::arg("box").none())
       .def("solve", &Hierarchy::solve, nb::arg("conf"), nb::arg("dt"), nb::arg("daqp"),
            nb::arg("rows").none(), nb::arg("lower").none(), nb::arg("upper").none(),
-           nb::arg("mi"), nb::arg("rank_tolerance"));
+           nb::arg("mi"), nb::arg("rank_tolerance"), nb::arg("keys") = nb::none());
   nb::class_<Integrator>(m, "Integrator")
       .def(nb::init<nb::object, nb::object, std::vector<Eigen::Index>, Values, Values,
                     std::vector<Eigen::Index>>(),

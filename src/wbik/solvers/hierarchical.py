@@ -158,7 +158,8 @@ class HierarchicalSolver:
             stack._rates(conf, dt)
         stacked = (None, None, None) if rows is None else rows.stacked
         flag = self._compiled.solve(conf, dt, self._daqp, *stacked,
-                                    0 if rows is None else len(rows.C), RANK_TOLERANCE)
+                                    0 if rows is None else len(rows.C), RANK_TOLERANCE,
+                                    None if rows is None else rows.keys)
         if flag <= 0:
             return False
         self._trace = None  # (levels() reads the steps)
