@@ -415,7 +415,6 @@ class Daqp {
 
   const double *rows_lam() const { return rows_lam_ < 0 ? nullptr : lam_.data() + rows_lam_; }
   size_t iterations() const { return iterations_; }  // daqp's, over every solve so far
-  const double *lam() const { return lam_.data(); }
 
   // daqp's exitflag (> 0: solved, x written).
   int solve(const double *H, const double *g, const double *A, const double *upper,

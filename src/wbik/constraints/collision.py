@@ -112,7 +112,6 @@ class CollisionAvoidance:
         names = self.scene.pair_names
         return [names[k] for k in self._pairs]
 
-
     def _at_end(self, conf, dq, pairs, fraction=1.0):
         if self._trial is None:
             self._trial = Configuration(self.scene.robot, frames=[])  # joints suffice
@@ -120,12 +119,11 @@ class CollisionAvoidance:
         return self.scene.pair_distances(self._trial, pairs)
 
     def limit_step(self, conf: Configuration, dq: np.ndarray) -> float:
-        """The fraction f of the step dq such that q (+) f dq keeps every near pair above its
-        floor: 1 when the full step does (or no pair is near); else the
-        fraction at which the worst pair's distance, interpolated between the start and the
-        full step, meets its floor, less a tenth, if that holds; else 0. A near pair is one
-        within CHECK_BAND of d_s; its floor is d_s less STEP_TOLERANCE, or where it is if
-        already deeper."""
+        """The fraction f of the step dq such that q (+) f dq keeps every near pair (within
+        CHECK_BAND of d_s) above its floor (d_s less STEP_TOLERANCE, or where it is if
+        already deeper): 1 when the full step does (or no pair is near); else the fraction
+        at which the worst pair's distance, interpolated between the start and the full
+        step, meets its floor, less a tenth, if that holds; else 0."""
         D, ds = self.scene.distances(conf), self.scene.safety_distance
         fraction = self.scene.compiled_limit_step(conf, dq, D, ds + CHECK_BAND,
                                                   ds - STEP_TOLERANCE)
