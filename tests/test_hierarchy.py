@@ -203,3 +203,78 @@ def test_recorded_conditioning_matches_the_singular_values(robots):
         s = np.linalg.svd(task.evaluate(conf)[1], compute_uv=False)
         smallest, manipulability = conditioning(task, conf)
         assert abs(smallest - s[-1]) < 1e-7 and abs(manipulability - np.prod(s)) < 1e-7
+
+
+def _talos_hands_through_each_other(widen: bool, monkeypatch):
+    """TALOS's hands driven through each other (feet and CoM at level 0, hands at 1,
+    posture at 2) under self-collision avoidance, 150 ticks: (ticks the kernel's levels
+    failed, stated level QPs that failed (elastic mode), worst distance of a level's step
+    outside a row of the level below, the solver)."""
+    import pinocchio as pin
+
+    import wbik.solvers.elastic as elastic
+    import wbik.solvers.hierarchical as hierarchical
+
+    robot = wbik.load_robot("talos")
+    if not widen:
+        monkeypatch.setattr(hierarchical, "relax_to", lambda rows, dq: rows)
+    hands = [wbik.FrameTask(robot, f, 1.0, 0.0, priority=1)
+             for f in ("gripper_left_base_link", "gripper_right_base_link")]
+    tasks = [*hands, *(wbik.FrameTask(robot, f, 1e4, 1e4) for f in ("left_sole_link",
+                                                                      "right_sole_link")),
+             wbik.ComTask(robot, 10.0), wbik.PostureTask(robot, 1e-4, priority=2)]
+    scene = wbik.CollisionScene(robot, safety_distance=0.01, influence_distance=0.05)
+    stack = wbik.Stack(robot.nv, tasks, [wbik.ConfigurationLimit(robot),
+                                         wbik.VelocityLimit(robot),
+                                         wbik.CollisionAvoidance(scene)])
+    solver = wbik.HierarchicalSolver(stack)
+    failed, outside, elastic_calls = [], [0.0], []
+    compiled, level = solver._solve_compiled, solver._solve_level
+
+    def kernel_levels(conf, dt, rows):
+        ok = compiled(conf, dt, rows)
+        failed.append(not ok)
+        if ok and rows is not None:  # (the kernel's levels' steps, against the rows)
+            for x in solver._steps[:-1]:
+                outside.append(float(np.max(rows.l - rows.C @ x, initial=0.0)))
+        return ok
+
+    def python_level(qp, rows, E, dq):
+        if E is not None and rows is not None:
+            outside.append(float(np.max(rows.l - rows.C @ dq, initial=0.0)))
+        return level(qp, rows, E, dq)
+
+    monkeypatch.setattr(solver, "_solve_compiled", kernel_levels)
+    monkeypatch.setattr(solver, "_solve_level", python_level)
+    original = elastic._elastic
+    monkeypatch.setattr(elastic, "_elastic",
+                        lambda *a: elastic_calls.append(1) or original(*a))
+    conf = wbik.Configuration(robot)
+    for t in tasks:
+        t.set_target_from_configuration(conf)
+    start = [h.target.translation.copy() for h in hands]
+    for k in range(150):
+        s = min(1.0, k / 200)
+        s = s**3 * (10 - 15 * s + 6 * s**2)
+        for h, p0, side in zip(hands, start, (-1, 1)):
+            h.set_target(pin.SE3(h.target.rotation, p0 + s * np.array([-0.05, 0.6 * side, 0])))
+        solver.step(conf, 0.01)
+        assert solver.report.ok
+    return sum(failed), len(elastic_calls), max(outside), solver
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_a_lower_level_keeps_the_step_of_the_level_above_feasible(monkeypatch, compiled):
+    """A level's step ends slightly outside a collision row it holds (daqp's tolerance);
+    below it, with the rest fixed by the levels above, no step is left, and the level's QP
+    fails (elastic mode, up to 0.6 s a tick, or the level dropped). With the rows widened to
+    hold that step, every level solves as stated (the twin without: some do not)."""
+    monkeypatch.setenv("WBIK_KERNEL", "1" if compiled else "0")
+    failed, elastic_calls, outside, solver = _talos_hands_through_each_other(True, monkeypatch)
+    assert (solver._compiled is not None) == compiled
+    assert outside > 0.0  # (the premise: steps do end outside)
+    assert failed == 0 and elastic_calls == 0
+    if not compiled:
+        assert all(status == "solved" for status, _, _ in solver._trace)
+        _, elastic_calls, _, _ = _talos_hands_through_each_other(False, monkeypatch)
+        assert elastic_calls > 0

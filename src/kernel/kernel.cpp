@@ -1212,6 +1212,16 @@ class Hierarchy {
         R_.bottomRows(mk) = kept_;
         lower_.tail(mk) = f_;
         upper_.tail(mk) = f_;
+        // the rows widened to hold the level above's step x (daqp leaves it slightly
+        // outside: HierarchicalSolver._solve_level says why)
+        if (m) {
+          Rx_.noalias() = R_.topRows(Eigen::Index(m)) * x;
+          for (Eigen::Index i = 0; i < Eigen::Index(m); ++i) {
+            const bool equality = i >= Eigen::Index(mi);
+            lower_[i] = equality ? Rx_[i] : std::min(lower_[i], Rx_[i]);
+            upper_[i] = equality ? Rx_[i] : std::max(upper_[i], Rx_[i]);
+          }
+        }
         // the equalities eliminated on the level's own H (where the conditioning vanishes),
         // else the conditioned QP (HierarchicalSolver._solve_level, which this mirrors)
         flag = daqp.reduce(H.data(), g.data(), lb_.data(), ub_.data(), R_.data(), Eigen::Index(mi),
@@ -1261,7 +1271,7 @@ class Hierarchy {
   StackKernel *box_;
   Eigen::Index nv_;
   RowMatrix kept_, H_, R_;
-  Eigen::VectorXd g_, f_, lower_, upper_;
+  Eigen::VectorXd g_, f_, lower_, upper_, Rx_;
 };
 
 // q (+) v on the manifold, each limited joint kept no further outside its range than it was

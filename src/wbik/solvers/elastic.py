@@ -115,8 +115,9 @@ def violations(rows: ConstraintRows, dq: np.ndarray) -> dict[str, float]:
 
 
 def relax_to(rows: ConstraintRows, dq: np.ndarray) -> ConstraintRows:
-    """The rows widened just enough for dq to satisfy them (what a hierarchy's lower levels
-    keep once the top level had to relax): the same rows, the bounds moved to C dq."""
+    """The rows widened just enough for dq to satisfy them (a hierarchy's lower levels keep
+    the step of the level above feasible, relaxed or not): the same rows, the bounds moved
+    to C dq (the equalities' to E dq)."""
     Cdq = rows.C @ dq
     return ConstraintRows(rows.C, np.minimum(rows.l, Cdq), np.maximum(rows.u, Cdq), rows.E,
                           rows.E @ dq, rows.relax_inequality, rows.relax_equality,

@@ -93,10 +93,17 @@ class HierarchicalSolver:
 
     def _solve_level(self, qp, rows, E, dq):
         """(step, relaxed rows) of the level QP under the box, the constraint rows and
-        E dq' = E dq; (None, {}) if it fails."""
+        E dq' = E dq; (None, {}) if it fails.
+
+        Below the top, the rows are widened to hold the level above's step dq: daqp's
+        tolerance leaves it slightly outside a row it holds (~1e-13 seen), and a level left
+        no freedom along those rows (E fixing the rest) would find no step at all (seen on
+        TALOS's hierarchical self-collision run: elastic mode, up to 0.6 s a tick)."""
         lb, ub, backend = self._lb, self._ub, self.backend
         if E is None:
             return solve_constrained(backend, qp.H, qp.g, lb, ub, rows)
+        if rows is not None:
+            rows = relax_to(rows, dq)
         f = E @ dq
         eliminated = getattr(backend, "eliminated", None)
         if eliminated is not None:
