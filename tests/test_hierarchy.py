@@ -269,6 +269,8 @@ def test_a_lower_level_keeps_the_step_of_the_level_above_feasible(monkeypatch, c
     below it, with the rest fixed by the levels above, no step is left, and the level's QP
     fails (elastic mode, up to 0.6 s a tick, or the level dropped). With the rows widened to
     hold that step, every level solves as stated (the twin without: some do not)."""
+    if compiled and wbik.kernel._KERNEL is None:
+        pytest.skip(f"kernel {wbik.kernel._MISSING}")
     monkeypatch.setenv("WBIK_KERNEL", "1" if compiled else "0")
     failed, elastic_calls, outside, solver = _talos_hands_through_each_other(True, monkeypatch)
     assert (solver._compiled is not None) == compiled
