@@ -1000,7 +1000,8 @@ class StackKernel : public TaskRows {
       guessed = true;
       flag = 1;
     } else {  // (with equality rows, the guess is tried on the QP they reduce to)
-      const int *warm = known ? warm_start(m, lower, upper, key) : nullptr;
+      const int *warm =
+          known ? warm_start(lb_buf_.data(), ub_buf_.data(), m, lower, upper, key) : nullptr;
       flag = daqp.solve_rows(H_buf_.data(), g_buf_.data(), lb_buf_.data(), ub_buf_.data(), rows,
                              lower, upper, n, m, mi, rank_tolerance, x_.data(),
                              known ? active_.data() : nullptr, known ? &box_ : nullptr,
@@ -1021,13 +1022,9 @@ class StackKernel : public TaskRows {
     remember_rows(daqp, mi, key);
   }
 
-  // daqp's starting senses (Daqp.solve_rows' warm) for this tick's m rows (bounds lower,
-  // upper) with these keys (or none): the last step's active bounds and active rows, each
-  // where it has a bound.
-  const int *warm_start(size_t m, const double *lower, const double *upper, const int64_t *key) {
-    return warm_start(lb_buf_.data(), ub_buf_.data(), m, lower, upper, key);
-  }
-  // (the same under the box [lb, ub])
+  // daqp's starting senses (Daqp.solve_rows' warm) under the box [lb, ub] for this tick's
+  // m rows (bounds lower, upper) with these keys (or none): the last step's active bounds
+  // and active rows, each where it has a bound.
   const int *warm_start(const double *lb, const double *ub, size_t m, const double *lower,
                         const double *upper, const int64_t *key) {
     const size_t n = size_t(nv_);

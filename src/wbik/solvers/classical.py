@@ -16,7 +16,7 @@ from ..errors import LARGEST, WbikError, number, shorten
 from ..stack import Stack
 from .elastic import finite
 from .report import LevelReport, StepReport, active_bounds
-from .weighted import check_dt
+from .weighted import check_dt, solve_then_integrate
 
 
 def damped_pinv(J: np.ndarray, damping: float = 0.0, rcond: float = 1e-12) -> np.ndarray:
@@ -113,11 +113,7 @@ class ClassicalSolver:
         self.report = StepReport(ok, status, time.perf_counter() - t0)
         return dq.copy()
 
-    def step(self, conf: Configuration, dt: float) -> np.ndarray:
-        """Solve one tick and take its step: ``conf.integrate(self.solve(conf, dt))``; dq."""
-        dq = self.solve(conf, dt)
-        conf.integrate(dq)
-        return dq
+    step = solve_then_integrate
 
     def levels(self) -> list[LevelReport]:
         active = active_bounds(self._dq, self._lb, self._ub)

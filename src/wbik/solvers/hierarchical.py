@@ -28,7 +28,7 @@ from .backends import make_backend
 from .elastic import finite, relax_to, solve_constrained, solved, stacked_rows
 from .nullspace import RANK_TOLERANCE
 from .report import LevelReport, StepReport, active_bounds
-from .weighted import DEFAULT_BACKEND, check_dt
+from .weighted import DEFAULT_BACKEND, check_dt, solve_then_integrate
 
 # Below the top level the level's own Hessian is nearly singular on the directions that the
 # levels above fix (only lambda acts there), which makes the QP slow and fragile. Adding
@@ -199,11 +199,7 @@ class HierarchicalSolver:
         report.solve_time = time.perf_counter() - t0
         return self._dq.copy()
 
-    def step(self, conf: Configuration, dt: float) -> np.ndarray:
-        """Solve one tick and take its step: ``conf.integrate(self.solve(conf, dt))``; dq."""
-        dq = self.solve(conf, dt)
-        conf.integrate(dq)
-        return dq
+    step = solve_then_integrate
 
     def levels(self) -> list[LevelReport]:
         """Per level of the last solve: residual at the returned step, bounds active at the

@@ -22,6 +22,13 @@ def check_dt(dt: float) -> None:
     number(dt, "dt", low=0.0, low_open=True)
 
 
+def solve_then_integrate(solver, conf: Configuration, dt: float) -> np.ndarray:
+    """Solve one tick and take its step: ``conf.integrate(solver.solve(conf, dt))``; dq."""
+    dq = solver.solve(conf, dt)
+    conf.integrate(dq)
+    return dq
+
+
 def _clip(x, lb, ub, out) -> bool:
     if not finite(x):
         return False
@@ -111,7 +118,7 @@ class WeightedSolver:
         call (``report.solve_time`` then includes the integration)."""
         stack = self.stack
         if self._one_call is None or conf._integrate is None:
-            return self._solve_then_integrate(conf, dt)
+            return solve_then_integrate(self, conf, dt)
         self._checked(dt)
         t0 = time.perf_counter()
         dq = np.empty(stack.nv)
@@ -121,7 +128,7 @@ class WeightedSolver:
         else:
             taken = stack.step_bound_compiled(conf, dt, self._one_call, dq)
             if taken is None:  # (rows not bound this tick)
-                return self._solve_then_integrate(conf, dt)
+                return solve_then_integrate(self, conf, dt)
             q, flag = taken
             if q is None:  # the tick finished here, as solve would (the step not taken)
                 dq = self._finish(conf, dt, flag, dq, t0)
@@ -135,11 +142,6 @@ class WeightedSolver:
         else:  # a failed tick's zero step (or the reason why q (+) dq is not finite)
             conf.integrate(self._dq)
         return self._dq.copy()
-
-    def _solve_then_integrate(self, conf: Configuration, dt: float) -> np.ndarray:
-        dq = self.solve(conf, dt)
-        conf.integrate(dq)
-        return dq
 
     def _record(self, ok: bool, dq: np.ndarray, status: str, relaxed: dict) -> None:
         """The tick's outcome: the step dq (ok), or a failure (status; a zero step)."""
