@@ -293,14 +293,50 @@ class _TimedBroadPhase:
 
 
 def cost_split(name: str, backend: str, ticks: int, warmup: int) -> dict:
-    """Per-tick mean us of the parts of a wbik tick with collisions (instrumented run, not
-    interleaved; the wrappers add ~1 us per wrapped call)."""
+    """Per-tick mean us of the parts of a wbik tick with collisions: on the kernel path,
+    from the kernel's own clocks over its one call per tick (StackKernel.seconds,
+    CollisionNarrow.seconds); on the Python path, from wrappers (~1 us per wrapped call)."""
     bench = WbikCollisionTick(name, backend)
-    scene, solver, stack = bench.scene, bench.solver, bench.solver.stack
-    avoid = [c for c in stack.constraints if isinstance(c, wbik.CollisionAvoidance)][0]
+    scene, stack = bench.scene, bench.solver.stack
     bench.reset()
     for k in range(warmup):
         bench.tick(k)
+    if stack._collisions is None:
+        return _python_cost_split(bench, ticks, warmup)
+    kernel, narrow = stack._kernel, scene._compiled
+    tick0, narrow0 = kernel.seconds, narrow.seconds
+    counts = []
+    total = 0.0
+    for i in range(ticks):
+        start = time.perf_counter()
+        bench.tick(warmup + i)
+        total += time.perf_counter() - start
+        counts.append((narrow.candidates, narrow.skipped, narrow.tested, len(scene.last)))
+    tick = [b - a for a, b in zip(tick0, kernel.seconds)]
+    phases = [b - a for a, b in zip(narrow0, narrow.seconds)]
+    us = lambda s: 1e6 * s / ticks  # noqa: E731
+    candidates, skipped, tested, found = np.mean(counts, axis=0)
+    return {
+        "tick": us(total),
+        "kernel's one call": us(sum(tick)),
+        "  placements + broad phase": us(phases[0]),
+        "  narrow phase (Coal)": us(phases[1]),
+        "  distance rows + damper bounds": us(tick[0] - phases[0] - phases[1]),
+        "  build (tasks, H, g, box)": us(tick[1]),
+        "  QP (daqp)": us(tick[2]),
+        "  step check": us(tick[3]),
+        "  integration": us(tick[4]),
+        "rest (Python: targets, solver, report)": us(total - sum(tick)),
+        "broad-phase candidates per tick": candidates,
+        "  left out by coherence": skipped,
+        "  left out by Coal's margin test": tested,
+        "pairs within d_i per tick (mean)": found,
+    }
+
+
+def _python_cost_split(bench, ticks: int, warmup: int) -> dict:
+    scene, solver, stack = bench.scene, bench.solver, bench.solver.stack
+    avoid = [c for c in stack.constraints if isinstance(c, wbik.CollisionAvoidance)][0]
     scene.distances = _Timed(scene.distances)
     scene._assemble = _Timed(scene._assemble)
     scene._broad = _TimedBroadPhase(scene._broad)
@@ -430,7 +466,7 @@ def run_collisions(args) -> None:
         split = cost_split(name, backend, ticks, args.warmup)
         print("  wbik+coll cost split (instrumented run, mean us per tick):")
         for key, value in split.items():
-            if key.strip() in ("QP calls per tick", "pairs within d_i per tick (mean)"):
+            if "per tick" in key or key.strip().startswith("left out"):
                 print(f"    {key:<40} {value:8.2f}")
             else:
                 print(f"    {key:<40} {value:8.1f}")

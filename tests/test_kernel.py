@@ -671,6 +671,83 @@ def test_a_contact_tick_and_its_step_in_one_kernel_call_is_solve_then_integrate(
     assert taken.count("taken") >= 20 and taken.count("finished") >= 10
 
 
+def _panda_squeezed(robot, fused: bool, ticks: int = 160, record: bool = False):
+    """The panda's hand starting between two balls (inside d_s: relaxed ticks) that move off
+    aside (ticks 10-19: obstacles with a velocity), then driven into a wall while it turns
+    (active rows, shortened steps). fused: solver.step, else solve then integrate; record:
+    the scene's distances read after each step, as ``wbik.run`` does. Per tick: (q, dq and
+    the reports)."""
+    hand_frame = robot.frame_id("panda_hand")
+    p0 = wbik.Configuration(robot).frame_pose(hand_frame).translation.copy()
+    wall = wbik.Obstacle("wall", "box", pin.SE3(np.eye(3), np.array([0.5, 0.0, 0.45])),
+                         size=[0.04, 0.6, 0.6])
+    balls = [wbik.Obstacle(f"ball{i}", "sphere", pin.SE3(np.eye(3), p0 + [0, side * 0.09, 0]),
+                           radius=0.05) for i, side in enumerate((1, -1))]
+    scene = wbik.CollisionScene(robot, [wall, *balls])
+    hand = wbik.FrameTask(robot, "panda_hand", 1.0, 0.5, gain=0.5)
+    tasks = [hand, wbik.PostureTask(robot, 1e-4)]
+    avoidance = wbik.CollisionAvoidance(scene, gain=2.0)
+    stack = wbik.Stack(robot.nv, tasks, [wbik.ConfigurationLimit(robot),
+                                         wbik.VelocityLimit(robot), avoidance])
+    solver, conf = wbik.WeightedSolver(stack), wbik.Configuration(robot)
+    assert stack._collisions is avoidance and solver._one_call is not None
+    for t in tasks:
+        t.set_target_from_configuration(conf)
+    out = []
+    for k in range(ticks):
+        turn = pin.exp3(np.array([0.0, 0.0, 0.02])) @ hand.target.rotation
+        hand.set_target(pin.SE3(turn, p0 + min(1.0, k / 100) * np.array([0.35, 0.1, -0.2])))
+        for ball, side in zip(balls, (1, -1)):
+            if 10 <= k < 20:
+                ball.set_target(pin.SE3(np.eye(3), ball.target.translation + [0, side * 0.02, 0]))
+            ball.feedforward = np.array([0, side * 2.0, 0, 0, 0, 0]) if 10 <= k < 20 else None
+        if fused:
+            dq = solver.step(conf, 0.01)
+        else:
+            dq = solver.solve(conf, 0.01)
+            conf.integrate(dq)
+        report = solver.report
+        out.append((conf.q.copy(), dq, report.ok, report.status, report.step_fraction,
+                    dict(report.relaxed), avoidance.active_rows(dq), avoidance.labels,
+                    scene.last.d.copy()))
+        if record:
+            scene.distances(conf)
+    return out
+
+
+@needs_kernel
+def test_a_collision_tick_and_its_step_in_one_kernel_call_is_solve_then_integrate(
+        monkeypatch, robots):
+    """solver.step on one collision avoidance: the kernel finds the pairs within range,
+    writes their rows, solves, shortens the step as the step check says and takes it, in one
+    call; a tick whose rows cannot all hold finishes in Python (elastic mode, from the
+    kernel's rows), one with a moving obstacle is built in Python. Exactly solve then
+    integrate, tick for tick: q, steps, step fractions, relaxed rows, active rows, pairs and
+    distances; also with the distances read between ticks (the kernel reuses them)."""
+    monkeypatch.setenv("WBIK_KERNEL", "1")
+    robot = robots("panda")
+    taken = []
+    original = wbik.Stack.step_bound_compiled
+
+    def spy(self, *args):
+        out = original(self, *args)
+        taken.append("unbound" if out is None else "taken" if out[0] is not None else
+                     "finished")
+        return out
+
+    monkeypatch.setattr(wbik.Stack, "step_bound_compiled", spy)
+    for record in (False, True):
+        fused, apart = (_panda_squeezed(robot, step, record=record) for step in (True, False))
+        for a, b in zip(fused, apart, strict=True):
+            assert all(np.array_equal(x, y) for x, y in zip(a[:2] + a[-1:], b[:2] + b[-1:]))
+            assert a[2:-1] == b[2:-1]
+        assert all(a[2] for a in fused)  # (ok: relaxed, never failed)
+        assert sum(bool(a[5]) for a in fused) >= 5 and sum(a[4] < 1 for a in fused) >= 10
+        assert sum(a[6] > 0 for a in fused) >= 100
+    assert taken.count("unbound") >= 20 and taken.count("finished") >= 10
+    assert taken.count("taken") >= 200
+
+
 @needs_kernel
 def test_the_hierarchy_in_one_kernel_call_matches_its_python_levels(monkeypatch, robots):
     """Three levels under two hard contacts: one kernel call per tick, the same run and

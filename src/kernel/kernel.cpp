@@ -43,6 +43,8 @@
 #include <dlfcn.h>
 
 #include <algorithm>
+#include <array>
+#include <chrono>
 #include <cmath>
 #include <memory>
 #include <stdexcept>
@@ -124,6 +126,12 @@ nb::object new_array(std::initializer_list<size_t> shape, T *&out) {
 }
 
 nb::object new_vector(size_t n, double *&out) { return new_array({n}, out); }
+
+// Seconds on a monotonic clock: the phases of a collision tick are timed with it (a few
+// tens of ns a reading), for the benchmarks' cost split.
+inline double now() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
 
 // out = x clipped into [lb, ub]; false (out untouched) when x holds NaN or infinity.
 bool clip_into(const double *x, const double *lb, const double *ub, double *out, size_t n) {
@@ -709,6 +717,9 @@ class TaskRows {
   Eigen::Matrix<double, 6, 6> Jlog6_;
 };
 
+class CollisionDamper;
+class Integrator;
+
 class StackKernel : public TaskRows {
   friend class Hierarchy;
 
@@ -885,6 +896,15 @@ class StackKernel : public TaskRows {
 
   // The step-end error of the last solve_bound_rows (0 before one, or with no check).
   double step_end() const { return step_end_; }
+
+  nb::object step_collisions(nb::handle conf, double dt, Daqp &daqp, Buffer dq,
+                             CollisionDamper &rows, bool fresh, double rank_tolerance,
+                             Integrator &integrate);
+  // the fraction of its step the last step_collisions kept (1 before one)
+  double step_fraction() const { return fraction_; }
+  // seconds step_collisions spent so far in: the collision rows (CollisionNarrow.seconds has
+  // their split), the build, the QP, the step check, the integration
+  const std::array<double, 5> &seconds() const { return seconds_; }
 
   // Rows of the compiled tasks at conf's kinematics (raw: e and J), then for all rows:
   // A <- sqrt(W) A, b <- sqrt(W) gain e - dt sqrt(W) (1 - gain) v*, H = A^T A + diag, g = A^T b;
@@ -1066,6 +1086,8 @@ class StackKernel : public TaskRows {
   bool guess_ = true;   // BoxGuess tried first (false: daqp solves every tick)
   size_t guessed_ = 0;  // ticks the guess solved
   int last_flag_ = 0;   // daqp's exitflag of the last step (stack_step)
+  double fraction_ = 1.0;  // step_collisions' step fraction
+  std::array<double, 5> seconds_{};
  private:
 
   struct BoundContact {
@@ -1678,6 +1700,7 @@ class CollisionNarrow {
       extent_.push_back(extent(*object.geometry));
     const size_t pairs = geometry_.collisionPairs.size();
     floor_.assign(pairs, -INFINITY);
+    out_.assign(pairs, 0);
     placed_.resize(pairs);
   }
 
@@ -1693,9 +1716,69 @@ class CollisionNarrow {
   // (which tests the others with Coal's margin test, leaving that warm start alone).
   nb::tuple operator()(nb::handle data_obj, const std::vector<Eigen::Index> &candidates,
                        double below) {
-    const Data &data = wrapped<Data>(data_obj, "a pin.Data");
+    scan(wrapped<Data>(data_obj, "a pin.Data"), candidates, below, last_);
+    return last_.arrays();
+  }
+
+  // CollisionScene.distances' whole pass at `data`'s kinematics: the geometry placements,
+  // the broad phase (its candidates, then the unbounded pairs), then operator() on them.
+  nb::tuple near(nb::handle data_obj, double below) {
+    near_into(wrapped<Data>(data_obj, "a pin.Data"), below, last_);
+    return last_.arrays();
+  }
+
+  // Pairs within range, as near finds them: kept in the caller's buffers (no arrays).
+  struct Found {
+    std::vector<Eigen::Index> pair;
+    std::vector<double> d, pa, pb, n, rows;  // K, K x 3 (three), K x nv, row-major
+    size_t nv = 0;
+    size_t size() const { return pair.size(); }
+    // (pair, d, p_a, p_b, n, rows) as new arrays
+    nb::tuple arrays() const {
+      const size_t K = size();
+      Eigen::Index *pair_out;
+      double *d_out, *pa_out, *pb_out, *n_out, *rows_out;
+      nb::object pairs = new_array<Eigen::Index>({K}, pair_out), ds = new_array({K}, d_out),
+                 pas = new_array({K, 3}, pa_out), pbs = new_array({K, 3}, pb_out),
+                 ns = new_array({K, 3}, n_out), row_array = new_array({K, nv}, rows_out);
+      std::copy(pair.begin(), pair.end(), pair_out);
+      std::copy(d.begin(), d.end(), d_out);
+      std::copy(pa.begin(), pa.end(), pa_out);
+      std::copy(pb.begin(), pb.end(), pb_out);
+      std::copy(n.begin(), n.end(), n_out);
+      std::copy(rows.begin(), rows.end(), rows_out);
+      return nb::make_tuple(pairs, ds, pas, pbs, ns, row_array);
+    }
+  };
+
+  void near_into(const Data &data, double below, Found &out) {
+    if (broad_ == nullptr) throw nb::value_error("CollisionNarrow.near: built without a broad phase");
+    const double start = now();
+    pinocchio::updateGeometryPlacements(model_, data, geometry_, gdata_);
+    broad_->update(false);
+    collect_.init();
+    broad_->collide(&collect_);
+    candidates_.assign(collect_.pair_indexes.begin(), collect_.pair_indexes.end());
+    candidates_.insert(candidates_.end(), unbounded_.begin(), unbounded_.end());
+    seconds_[0] += now() - start;
+    scan(data, candidates_, below, out);
+  }
+
+  // seconds spent so far in: the placements and the broad phase (near), the narrow phase
+  // (Coal's tests and distances), the distance rows
+  const std::array<double, 3> &seconds() const { return seconds_; }
+
+  // what the last near or call found (its own buffers)
+  const Found &last() const { return last_; }
+
+  // operator()'s pass into `out` (see there)
+  void scan(const Data &data, const std::vector<Eigen::Index> &candidates, double below,
+            Found &out) {
+    const double start = now();
     found_.clear();
-    skipped_ = 0;
+    skipped_ = tested_ = 0;
+    candidates_seen_ = candidates.size();
+    checked_.clear();  // (a new pass: no trial placements of limit_step yet)
     for (Eigen::Index k : candidates) {
       const pinocchio::PairIndex pair = checked_pair(k);
       if (!coherent_) {  // the Python path's calls: Coal's margin test, then its distance
@@ -1712,10 +1795,22 @@ class CollisionNarrow {
         ++skipped_;
         continue;
       }
+      // Out of range when last seen: Coal's margin test first (the Python path's), a third of
+      // a distance's cost; when it finds the pair out of range again, its GJK's lower bound
+      // of the distance is the pair's new floor.
+      const double margin = gdata_.collisionRequests[pair].security_margin;
+      if (out_[pair] && margin >= below && !pinocchio::computeCollision(geometry_, gdata_, pair)) {
+        const double bound = gdata_.collisionResults[pair].distance_lower_bound + margin;
+        floor_[pair] = std::isfinite(bound) ? bound - COHERENCE_SLACK : -INFINITY;
+        last = {Ma, Mb};
+        ++tested_;
+        continue;
+      }
       const coal::DistanceRequest &request = gdata_.distanceRequests[pair];
       const coal::Vec3s guess = request.cached_gjk_guess;
       const coal::support_func_guess_t support_guess = request.cached_support_func_guess;
       const double d = pinocchio::computeDistance(geometry_, gdata_, pair).min_distance;
+      out_[pair] = d >= below;
       if (d < below) {
         found_.push_back(pair);
       } else {
@@ -1725,41 +1820,31 @@ class CollisionNarrow {
       floor_[pair] = d - COHERENCE_SLACK;
       last = {Ma, Mb};
     }
+    const double rows_start = now();
+    seconds_[1] += rows_start - start;
     const size_t K = found_.size(), nv = size_t(model_.nv);
-    Eigen::Index *pair_out;
-    double *d, *pa, *pb, *n, *rows;
-    nb::object pairs = new_array<Eigen::Index>({K}, pair_out), ds = new_array({K}, d),
-               pas = new_array({K, 3}, pa), pbs = new_array({K, 3}, pb),
-               ns = new_array({K, 3}, n), row_array = new_array({K, nv}, rows);
-    std::fill(rows, rows + K * nv, 0.0);
+    out.pair.assign(found_.begin(), found_.end());
+    out.nv = nv;
+    out.d.resize(K);
+    out.pa.resize(3 * K);
+    out.pb.resize(3 * K);
+    out.n.resize(3 * K);
+    out.rows.assign(K * nv, 0.0);
     for (size_t i = 0; i < K; ++i) {
       const coal::DistanceResult &r = gdata_.distanceResults[found_[i]];
-      pair_out[i] = Eigen::Index(found_[i]);
-      d[i] = r.min_distance;
-      Eigen::Map<Eigen::Vector3d>(pa + 3 * i) = r.nearest_points[0];
-      Eigen::Map<Eigen::Vector3d>(pb + 3 * i) = r.nearest_points[1];
-      Eigen::Map<Eigen::Vector3d>(n + 3 * i) = r.normal;
-      add_row(rows + i * nv, data, joint_b_[found_[i]], r.nearest_points[1], r.normal, 1.0);
-      add_row(rows + i * nv, data, joint_a_[found_[i]], r.nearest_points[0], r.normal, -1.0);
+      out.d[i] = r.min_distance;
+      Eigen::Map<Eigen::Vector3d>(&out.pa[3 * i]) = r.nearest_points[0];
+      Eigen::Map<Eigen::Vector3d>(&out.pb[3 * i]) = r.nearest_points[1];
+      Eigen::Map<Eigen::Vector3d>(&out.n[3 * i]) = r.normal;
+      add_row(&out.rows[i * nv], data, joint_b_[found_[i]], r.nearest_points[1], r.normal, 1.0);
+      add_row(&out.rows[i * nv], data, joint_a_[found_[i]], r.nearest_points[0], r.normal, -1.0);
     }
-    return nb::make_tuple(pairs, ds, pas, pbs, ns, row_array);
-  }
-
-  // CollisionScene.distances' whole pass at `data`'s kinematics: the geometry placements,
-  // the broad phase (its candidates, then the unbounded pairs), then operator() on them.
-  nb::tuple near(nb::handle data_obj, double below) {
-    if (broad_ == nullptr) throw nb::value_error("CollisionNarrow.near: built without a broad phase");
-    pinocchio::updateGeometryPlacements(model_, wrapped<Data>(data_obj, "a pin.Data"), geometry_,
-                                        gdata_);
-    broad_->update(false);
-    collect_.init();
-    broad_->collide(&collect_);
-    candidates_.assign(collect_.pair_indexes.begin(), collect_.pair_indexes.end());
-    candidates_.insert(candidates_.end(), unbounded_.begin(), unbounded_.end());
-    return (*this)(data_obj, candidates_, below);
+    seconds_[2] += now() - rows_start;
   }
 
   size_t skipped() const { return skipped_; }
+  size_t tested() const { return tested_; }
+  size_t candidates() const { return candidates_seen_; }
   // pairs the last limit_step checked (0: it left the geometry placements as they were)
   size_t checked() const { return checked_.size(); }
 
@@ -1787,15 +1872,22 @@ class CollisionNarrow {
     if (q.size() != size_t(model_.nq) || dq.size() != size_t(model_.nv) ||
         d.size() != all_pairs.size())
       throw nb::value_error("CollisionNarrow.limit_step: arrays of inconsistent sizes");
+    for (size_t i = 0; i < all_pairs.size(); ++i) checked_pair(all_pairs.data()[i]);
+    return limit(q.data(), dq.data(), all_pairs.data(), d.data(), d.size(), near, floor);
+  }
+
+  // limit_step on raw values: q (nq), dq (nv), `count` pairs (valid indices) and distances
+  double limit(const double *q, const double *dq, const Eigen::Index *all_pairs,
+               const double *d, size_t count, double near, double floor) {
     std::vector<Eigen::Index> &pairs = checked_;
     start_.clear();
     floor_at_.clear();
     pairs.clear();
-    for (size_t i = 0; i < d.size(); ++i)
-      if (d.data()[i] < near) {
-        pairs.push_back(Eigen::Index(checked_pair(all_pairs.data()[i])));
-        start_.push_back(d.data()[i]);
-        floor_at_.push_back(std::min(d.data()[i], floor));
+    for (size_t i = 0; i < count; ++i)
+      if (d[i] < near) {
+        pairs.push_back(all_pairs[i]);
+        start_.push_back(d[i]);
+        floor_at_.push_back(std::min(d[i], floor));
       }
     const size_t n = pairs.size();
     if (n == 0) return 1.0;
@@ -1821,9 +1913,9 @@ class CollisionNarrow {
 
  private:
   // end_ = the pairs' distances at q (+) fraction dq (the kinematics in trial_)
-  void distances_at(const Values &q, const Values &dq, double fraction,
+  void distances_at(const double *q, const double *dq, double fraction,
                     const std::vector<Eigen::Index> &pairs) {
-    const Eigen::Map<const Eigen::VectorXd> q0(q.data(), model_.nq), v(dq.data(), model_.nv);
+    const Eigen::Map<const Eigen::VectorXd> q0(q, model_.nq), v(dq, model_.nv);
     trial_q_.resize(model_.nq);
     if (fraction == 1.0)
       pinocchio::integrate(model_, q0, v, trial_q_);
@@ -1923,30 +2015,139 @@ class CollisionNarrow {
   std::vector<pinocchio::PairIndex> found_;         // scratch
   std::vector<Extent> extent_;  // per geometry
   std::vector<double> floor_;   // per pair: a lower bound of its distance at placed_ (m)
+  std::vector<char> out_;       // per pair: out of range when last computed
   std::vector<Placed> placed_;  // per pair
-  size_t skipped_ = 0;          // candidates of the last call left out by coherence
+  size_t skipped_ = 0;          // candidates of the last call left out by coherence, ...
+  size_t tested_ = 0;           // ... by Coal's margin test alone
+  size_t candidates_seen_ = 0;  // the last call's candidates
   std::unique_ptr<Data> trial_ = std::make_unique<Data>(model_);  // limit_step's kinematics
   Eigen::VectorXd trial_q_;
   std::vector<double> end_;  // limit_step's distances at the trial configuration
+  Found last_;               // what the last near or call found
+  std::array<double, 3> seconds_{};
 };
 
-// CollisionAvoidance.rows' lower bounds (wbik/constraints/collision.py, damper_lower, gives
-// the formula), a new array: per pair at distance d closing by itself at `approach`,
+// CollisionAvoidance.rows' lower bound (wbik/constraints/collision.py, damper_lower, gives
+// the formula) of a pair at distance d closing by itself at `approach`:
 // dt (approach - gain gap / (influence - aim)), the gap d - aim above the aim, 0 down to
 // `hold`, d - safety below.
+inline double damper_at(double d, double approach, double dt, double gain, double aim,
+                        double hold, double safety, double influence) {
+  const double gap = d >= aim ? d - aim : d >= hold ? 0.0 : d - safety;
+  return dt * (approach - gain * gap / (influence - aim));
+}
+
+// damper_at over arrays, a new array
 nb::object damper_lower(Values d, Values approach, double dt, double gain, double aim,
                         double hold, double safety, double influence) {
   const size_t n = d.size();
   if (approach.size() != n) throw nb::value_error("damper_lower: arrays of inconsistent sizes");
   double *out;
   nb::object result = new_vector(n, out);
-  const double span = influence - aim;
-  for (size_t i = 0; i < n; ++i) {
-    const double di = d.data()[i];
-    const double gap = di >= aim ? di - aim : di >= hold ? 0.0 : di - safety;
-    out[i] = dt * (approach.data()[i] - gain * gap / span);
-  }
+  for (size_t i = 0; i < n; ++i)
+    out[i] = damper_at(d.data()[i], approach.data()[i], dt, gain, aim, hold, safety, influence);
   return result;
+}
+
+// A CollisionAvoidance's rows as the kernel writes them itself (StackKernel.step_collisions,
+// for a scene whose obstacles stand still: no approach): the pairs within the influence
+// distance from the scene's narrow phase, their distance rows, the damper's lower bounds,
+// no upper bound (wbik's INF), each row keyed by its pair (slot 2^32 + pair, as
+// ConstraintRows.keys); then limit_step's rule on the step, with the near band and floor.
+class CollisionDamper {
+ public:
+  CollisionDamper(nb::object narrow, int64_t slot, double gain, double aim, double hold,
+                  double safety, double influence, double near, double floor)
+      : narrow_obj_(narrow), narrow_(nb::cast<CollisionNarrow &>(narrow)), slot_(slot),
+        gain_(gain), aim_(aim), hold_(hold), safety_(safety), influence_(influence),
+        near_(near), floor_(floor) {
+    if (slot < 0 || !(influence > aim)) throw nb::value_error("CollisionDamper: bad parameters");
+  }
+
+  // This tick's rows at `data`'s kinematics: from a new narrow pass (fresh), or from the
+  // scene's last one (at this very configuration).
+  void write(const Data &data, double dt, bool fresh) {
+    if (fresh)
+      narrow_.near_into(data, influence_, found_);
+    else
+      found_ = narrow_.last();
+    const size_t K = found_.size();
+    lower_.resize(K);
+    upper_.assign(K, 1e20);
+    keys_.resize(K);
+    for (size_t i = 0; i < K; ++i) {
+      lower_[i] = damper_at(found_.d[i], 0.0, dt, gain_, aim_, hold_, safety_, influence_);
+      keys_[i] = (slot_ << 32) + int64_t(found_.pair[i]);
+    }
+  }
+
+  // the fraction of the step dq from q that limit_step keeps, over this tick's pairs
+  double limit(const double *q, const double *dq) {
+    return narrow_.limit(q, dq, found_.pair.data(), found_.d.data(), found_.size(), near_,
+                         floor_);
+  }
+
+  size_t size() const { return found_.size(); }
+  const double *rows() const { return found_.rows.data(); }
+  const double *lower() const { return lower_.data(); }
+  const double *upper() const { return upper_.data(); }
+  const int64_t *keys() const { return keys_.data(); }
+  // the last tick's (pair, d, p_a, p_b, n, rows) and its lower bounds, as new arrays
+  nb::tuple found() const { return found_.arrays(); }
+  nb::object lower_array() const {
+    double *out;
+    nb::object result = new_vector(lower_.size(), out);
+    std::copy(lower_.begin(), lower_.end(), out);
+    return result;
+  }
+  // whether the last limit checked a trial step (the placements are then left at it)
+  bool checked() const { return narrow_.checked() > 0; }
+
+ private:
+  nb::object narrow_obj_;  // kept alive
+  CollisionNarrow &narrow_;
+  int64_t slot_;
+  double gain_, aim_, hold_, safety_, influence_, near_, floor_;
+  CollisionNarrow::Found found_;
+  std::vector<double> lower_, upper_;
+  std::vector<int64_t> keys_;
+};
+
+// A collision tick in one call: the damper's rows written at conf (see CollisionDamper),
+// the tick built and solved under them (solve_rows), the step shortened by limit_step's
+// fraction (step_fraction), then taken by conf's integration: the new q. None when there is
+// no step: last_flag_ <= 0 (daqp's exitflag; the caller finishes the tick, elastic mode
+// included, from the damper's rows), or 0 for a step that is not finite or whose q (+) dq
+// is not.
+nb::object StackKernel::step_collisions(nb::handle conf, double dt, Daqp &daqp, Buffer dq,
+                                        CollisionDamper &rows, bool fresh,
+                                        double rank_tolerance, Integrator &integrate) {
+  if (dq.size() != size_t(nv_)) throw nb::value_error("StackKernel.step_collisions: dq of the wrong size");
+  double clock = now();
+  auto lap = [&](size_t phase) {
+    const double t = now();
+    seconds_[phase] += t - clock;
+    clock = t;
+  };
+  rows.write(use(conf), dt, fresh);
+  lap(0);
+  build(conf, dt);
+  lap(1);
+  const size_t K = rows.size();
+  fraction_ = 1.0;
+  last_flag_ = solve_built(daqp, rows.rows(), rows.lower(), rows.upper(), K, K, rank_tolerance,
+                           dq.data(), rows.keys());
+  lap(2);
+  if (last_flag_ <= 0) return nb::none();
+  Values q = values(conf.attr("q"), size_t(model_->nq), "q");
+  fraction_ = rows.limit(q.data(), dq.data());
+  if (fraction_ < 1.0)
+    for (Eigen::Index i = 0; i < nv_; ++i) dq.data()[i] *= fraction_;
+  lap(3);
+  nb::object q_new = integrate.take(q, dq.data());
+  lap(4);
+  if (q_new.is_none()) last_flag_ = 0;
+  return q_new;
 }
 
 // out = x clipped into [lb, ub]; false (out untouched) when x holds NaN or infinity.
@@ -1991,8 +2192,23 @@ NB_MODULE(_kernel, m) {
            nb::arg("pairs"))
       .def("limit_step", &CollisionNarrow::limit_step, nb::arg("q"), nb::arg("dq"),
            nb::arg("pairs"), nb::arg("d"), nb::arg("near"), nb::arg("floor"))
+      .def("last", [](const CollisionNarrow &n) { return n.last().arrays(); })
       .def_prop_ro("skipped", &CollisionNarrow::skipped)
+      .def_prop_ro("tested", &CollisionNarrow::tested)
+      .def_prop_ro("seconds", [](const CollisionNarrow &n) {
+        const auto &t = n.seconds();
+        return nb::make_tuple(t[0], t[1], t[2]);
+      })
+      .def_prop_ro("candidates", &CollisionNarrow::candidates)
       .def_prop_ro("checked", &CollisionNarrow::checked);
+  nb::class_<CollisionDamper>(m, "CollisionDamper")
+      .def(nb::init<nb::object, int64_t, double, double, double, double, double, double,
+                    double>(),
+           nb::arg("narrow"), nb::arg("slot"), nb::arg("gain"), nb::arg("aim"), nb::arg("hold"),
+           nb::arg("safety"), nb::arg("influence"), nb::arg("near"), nb::arg("floor"))
+      .def("found", &CollisionDamper::found)
+      .def("lower", &CollisionDamper::lower_array)
+      .def_prop_ro("checked", &CollisionDamper::checked);
   nb::class_<IKStep>(m, "IKStep")
       .def(nb::init<Values, std::vector<Eigen::Index>, Values, Values, double, double>(),
            nb::arg("sqrt_w"), nb::arg("q_of_v"), nb::arg("lower"), nb::arg("upper"),
@@ -2070,6 +2286,14 @@ NB_MODULE(_kernel, m) {
       .def("step_bound_rows", &stack_step_bound_rows, nb::arg("conf"), nb::arg("dt"),
            nb::arg("daqp"), nb::arg("dq"), nb::arg("rank_tolerance"), nb::arg("tolerance"),
            nb::arg("integrate"))
+      .def("step_collisions", &StackKernel::step_collisions, nb::arg("conf"), nb::arg("dt"),
+           nb::arg("daqp"), nb::arg("dq"), nb::arg("rows"), nb::arg("fresh"),
+           nb::arg("rank_tolerance"), nb::arg("integrate"))
+      .def_prop_ro("step_fraction", &StackKernel::step_fraction)
+      .def_prop_ro("seconds", [](const StackKernel &k) {
+        const auto &t = k.seconds();
+        return nb::make_tuple(t[0], t[1], t[2], t[3], t[4]);
+      })
       .def_prop_ro("step_end", &StackKernel::step_end)
       .def_prop_ro("writes_bounds", &StackKernel::writes_bounds);
 }

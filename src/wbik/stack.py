@@ -22,6 +22,7 @@ import numpy as np
 
 from . import kernel
 from .configuration import Configuration
+from .constraints.collision import CollisionAvoidance
 from .constraints.contact import (DRIFT_CAP, JLOG_IDENTITY, PROJECTION_TOLERANCE, Contact,
                                   StepEndCheck)
 from .constraints.support import SupportPolygon
@@ -126,6 +127,12 @@ class Stack:
         self._versioned = list(dict.fromkeys(
             contacts + [x for c in self._inequality if type(c) is SupportPolygon
                         for x in c.contacts]))
+        # ... or, when the rows are one CollisionAvoidance's, the kernel writes those
+        self._collisions = self._inequality[0] if (
+            self.one_call and len(self._inequality) == 1 and not self._equality
+            and type(self._inequality[0]) is CollisionAvoidance
+            and self._inequality[0].scene.compiled) else None
+        self.step_fraction = 1.0  # of the last step_bound_compiled's step, kept
         self._bound_key = None  # the versions the kernel's rows were bound for
         self._step_end_worst = None  # the kernel's step-end error of this tick, if it has it
 
@@ -280,12 +287,17 @@ class Stack:
 
     def step_bound_compiled(self, conf: Configuration, dt: float, daqp, dq: np.ndarray):
         """solve_compiled for a tick whose rows the kernel writes itself (bound: contacts and
-        support polygons that did not switch), the step then taken by conf's integration in
-        the same call when it ends the contacts on their poses (no projection): (the new q,
-        daqp's exitflag). q is None when the caller must finish the tick (flag <= 0; or flag
-        > 0 with dq written and a step to project, or q (+) dq not finite); None (no call)
-        when the rows are not bound this tick (solve_compiled binds them)."""
+        support polygons that did not switch; or one CollisionAvoidance's rows), the step
+        then taken by conf's integration in the same call when it ends the contacts on their
+        poses (no projection), shortened first as collision avoidance's ``limit_step``
+        would (``step_fraction``): (the new q, daqp's exitflag). q is None when the caller
+        must finish the tick (flag <= 0, ``qp`` then holds the tick's rows; or flag > 0 with
+        dq written and a step to project, or q (+) dq not finite); None (no call) when the
+        rows are not bound this tick (solve_compiled binds them)."""
         self._ready_compiled(conf, dt)
+        self.step_fraction = 1.0
+        if self._collisions is not None:
+            return self._step_collisions(conf, dt, daqp, dq)
         key = self._row_versions(conf)
         if key is None or key != self._bound_key:
             return None
@@ -294,6 +306,23 @@ class Stack:
         flag = self._kernel.last_flag
         if flag > 0:
             self._step_end_worst = self._kernel.step_end
+        return q, flag
+
+    def _step_collisions(self, conf: Configuration, dt: float, daqp, dq: np.ndarray):
+        avoidance = self._collisions
+        compiled = avoidance.compiled_rows(conf, dt, 0)
+        if compiled is None:  # (not this tick)
+            return None
+        stamp = conf.stamp
+        q = self._kernel.step_collisions(conf, dt, daqp, dq, *compiled, RANK_TOLERANCE,
+                                         conf._integrate)
+        flag = self._kernel.last_flag
+        avoidance.kernel_ticked(stamp)
+        if q is None:
+            if flag < 0:  # (elastic mode: the tick's rows, as the kernel found them)
+                self.qp.constraints = self.constraint_rows(conf, dt)
+            return None, flag
+        self.step_fraction = self._kernel.step_fraction
         return q, flag
 
     def step_compiled(self, conf: Configuration, dt: float, daqp, dq: np.ndarray):

@@ -153,12 +153,26 @@ class CollisionScene:
             self.model, geometry, self.geometry_data, self._joint_a.tolist(),
             self._joint_b.tolist(), broad=self._broad, unbounded=self._unbounded)
         self._cache_key = None
-        self.last: Distances | None = None
+        self._last: Distances | None = None
+        self._pending = None  # the kernel object holding the last distances, read on demand
 
     @property
     def compiled(self) -> bool:
         """Whether the kernel computes this scene's distances (else the Python path)."""
         return self._compiled is not None
+
+    @property
+    def last(self) -> Distances | None:
+        """The pairs within range at the last configuration computed (None before one)."""
+        if self._pending is not None:  # found by a kernel tick: its arrays, made on demand
+            self._last = self._with_approach(*self._pending.found())
+            self._pending = None
+        return self._last
+
+    @property
+    def moving(self) -> bool:
+        """Whether an obstacle moves by itself (a motion gives it a velocity)."""
+        return any(o.feedforward is not None for o in self.obstacles)
 
     # ---- names ---------------------------------------------------------------------------
     def pair_index(self, name: str) -> int:
@@ -179,26 +193,26 @@ class CollisionScene:
         return [(obstacle, index) for obstacle, index, _, _ in self._slots]
 
     # ---- per configuration ---------------------------------------------------------------
-    def _place_obstacles(self) -> bool:
-        moved = False
+    def _place_obstacles(self) -> None:
+        """Each obstacle whose pose was set since at its new pose; the cached distances
+        dropped if one moved."""
         for k, (obstacle, index, parent, version) in enumerate(self._slots):
             if obstacle.version != version:
                 self.geometry.geometryObjects[index].placement = parent * obstacle.target
                 self._slots[k] = (obstacle, index, parent, obstacle.version)
-                moved = True
-        return moved
+                self._cache_key = None
 
     def distances(self, conf: Configuration) -> Distances:
         """The pairs within the influence distance at conf (updated), computed once per
         configuration and obstacle placement (cached)."""
-        moved = self._place_obstacles()
+        self._place_obstacles()
         key = conf.stamp
-        if key == self._cache_key and not moved and self.last is not None:
+        if key == self._cache_key and self.last is not None:
             return self.last
         if self._compiled is not None:  # the same passes in one call, with temporal
             # coherence (docs/kernel.md)
-            self.last = self._with_approach(*self._compiled.near(conf.data,
-                                                                 self.influence_distance))
+            self._last = self._with_approach(*self._compiled.near(conf.data,
+                                                                  self.influence_distance))
         else:
             model, data, geometry, gdata = (self.model, conf.data, self.geometry,
                                             self.geometry_data)
@@ -211,9 +225,22 @@ class CollisionScene:
             # candidates are within d_i (tested), at about a third of a distance's cost
             collide = pin.computeCollision
             near = [k for k in candidates if collide(geometry, gdata, k)]
-            self.last = self._narrow(conf, near, self.influence_distance)
+            self._last = self._narrow(conf, near, self.influence_distance)
+        self._pending = None
         self._cache_key = key
-        return self.last
+        return self._last
+
+    def fresh(self, conf: Configuration) -> bool:
+        """Before the kernel finds the pairs within range at conf itself: the obstacles
+        placed, and whether it must (False: they are cached at conf)."""
+        self._place_obstacles()
+        return conf.stamp != self._cache_key or self.last is None
+
+    def found_by(self, source, key) -> None:
+        """The kernel found this tick's pairs within range: ``source.found()`` gives them
+        (read on demand); key: conf's stamp they hold at, None when the geometry
+        placements no longer match it."""
+        self._pending, self._last, self._cache_key = source, None, key
 
     def pair_distances(self, conf: Configuration, pairs) -> np.ndarray:
         """The signed distances of the given pairs (indices into ``pairs``) at conf

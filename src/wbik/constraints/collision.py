@@ -58,16 +58,29 @@ class CollisionAvoidance:
 
     def __init__(self, scene: CollisionScene, gain: float = DEFAULT_GAIN,
                  name: str = "collisions"):
-        if not (np.isfinite(gain) and gain > 0):
-            raise WbikError(f"collision gain must be > 0 m/s, got {gain}")
-        self.scene, self.gain, self.name = scene, float(gain), name
+        self.scene, self.gain, self.name = scene, gain, name
         self._pairs = np.zeros(0, dtype=int)  # the last tick's rows' pairs
         self._checked_dt = None
         self._rows = np.zeros((0, scene.model.nv))
         self._lower = np.zeros(0)
         self._trial = None  # a scratch Configuration for limit_step
         self._damper = kernel.compiled.damper_lower if scene.compiled else damper_lower
+        self._compiled = self._compiled_slot = None  # compiled_rows' CollisionDamper
         self._upper = np.zeros(0)  # +inf, as many as the rows (a view of it)
+        self._stale = False  # the last tick's rows are the kernel's (CollisionDamper's)
+
+    @property
+    def gain(self) -> float:
+        """The closing speed (m/s) allowed at the influence distance."""
+        return self._gain
+
+    @gain.setter
+    def gain(self, gain: float) -> None:
+        if not (np.isfinite(gain) and gain > 0):
+            raise WbikError(f"collision gain must be > 0 m/s, got {gain}")
+        self._gain = float(gain)
+        self._checked_dt = None
+        self._compiled = None  # (the kernel's rows hold the gain: made anew)
 
     @property
     def aim(self) -> float:
@@ -96,19 +109,54 @@ class CollisionAvoidance:
         self._rows, self._pairs = D.rows, D.pair
         self._lower = self._damper(D.d, D.approach, dt, self.gain, self.aim,
                                    ds - STEP_TOLERANCE, ds, scene.influence_distance)
+        self._stale = False
         if len(self._upper) < len(D):
             self._upper = np.full(2 * len(D), INF)
         return self._rows, self._lower, self._upper[:len(D)]
+
+    def compiled_rows(self, conf: Configuration, dt: float, slot: int):
+        """Before a tick whose rows the kernel writes itself (``StackKernel.step_collisions``,
+        at the stack's slot): (the kernel's writer of these rows, a CollisionDamper; whether
+        the scene's pairs within range must be found anew), or None when the kernel cannot
+        write them this tick (an obstacle moves by itself: its approach rates are found
+        here)."""
+        if dt != self._checked_dt:
+            self.check_dt(dt)
+        scene = self.scene
+        fresh = scene.fresh(conf)
+        if scene.moving:
+            return None
+        if self._compiled is None or self._compiled_slot != slot:
+            ds = scene.safety_distance
+            self._compiled = kernel.compiled.CollisionDamper(
+                scene._compiled, slot, self.gain, self.aim, ds - STEP_TOLERANCE, ds,
+                scene.influence_distance, ds + CHECK_BAND, ds - STEP_TOLERANCE)
+            self._compiled_slot = slot
+        return self._compiled, fresh
+
+    def kernel_ticked(self, stamp) -> None:
+        """After the kernel's tick at conf's stamp: this tick's rows and the scene's
+        distances are the kernel's, read when asked for."""
+        self._stale = True
+        self.scene.found_by(self._compiled, None if self._compiled.checked else stamp)
+
+    def _settle(self) -> None:
+        if self._stale:  # (the kernel's tick: its rows, read once asked for)
+            self._pairs, *_, self._rows = self._compiled.found()
+            self._lower = self._compiled.lower()
+            self._stale = False
 
     @property
     def row_ids(self) -> np.ndarray:
         """The last tick's rows by pair (indices into ``scene.pairs``): a row's identity
         across ticks (ConstraintRows.keys)."""
+        self._settle()
         return self._pairs
 
     @property
     def labels(self) -> list[str]:
         """The last tick's rows by pair name (``geometry_a/geometry_b``), for reports."""
+        self._settle()
         names = self.scene.pair_names
         return [names[k] for k in self._pairs]
 
@@ -148,6 +196,7 @@ class CollisionAvoidance:
 
     def active_rows(self, dq: np.ndarray, tolerance: float = 1e-9) -> int:
         """How many of the last tick's rows the step dq holds at their bound."""
+        self._settle()
         if not len(self._lower):
             return 0
         return int(np.sum(self._rows @ dq <= self._lower + tolerance))

@@ -114,8 +114,9 @@ class WeightedSolver:
     def step(self, conf: Configuration, dt: float) -> np.ndarray:
         """Solve one tick and take its step: ``conf.integrate(self.solve(conf, dt))``, the
         step dq returned. On the kernel path, a stack without general rows, or one whose
-        contact and support-polygon rows the kernel writes itself, does both in one kernel
-        call (``report.solve_time`` then includes the integration)."""
+        rows the kernel writes itself (contacts and support polygons, or one collision
+        avoidance), does both in one kernel call (``report.solve_time`` then includes the
+        integration)."""
         stack = self.stack
         if self._one_call is None or conf._integrate is None:
             return solve_then_integrate(self, conf, dt)
@@ -135,7 +136,7 @@ class WeightedSolver:
                 conf.integrate(dq)
                 return dq
             self._record(True, dq, "", {})
-            self.report.step_fraction = 1.0
+            self.report.step_fraction = stack.step_fraction
         self.report.solve_time = time.perf_counter() - t0
         if q is not None:
             conf.integrated_to(q)
