@@ -1752,14 +1752,20 @@ class CollisionNarrow {
   };
 
   void near_into(const Data &data, double below, Found &out) {
-    if (broad_ == nullptr) throw nb::value_error("CollisionNarrow.near: built without a broad phase");
     const double start = now();
     pinocchio::updateGeometryPlacements(model_, data, geometry_, gdata_);
-    broad_->update(false);
-    collect_.init();
-    broad_->collide(&collect_);
-    candidates_.assign(collect_.pair_indexes.begin(), collect_.pair_indexes.end());
-    candidates_.insert(candidates_.end(), unbounded_.begin(), unbounded_.end());
+    if (broad_ == nullptr) {  // every pair a candidate: temporal coherence is the broad phase
+      candidates_.resize(geometry_.collisionPairs.size());
+      for (size_t k = 0; k < candidates_.size(); ++k) candidates_[k] = Eigen::Index(k);
+    } else {  // (in pair order, as the Python path takes them)
+      broad_->update(false);
+      collect_.init();
+      broad_->collide(&collect_);
+      candidates_.assign(collect_.pair_indexes.begin(), collect_.pair_indexes.end());
+      candidates_.insert(candidates_.end(), unbounded_.begin(), unbounded_.end());
+      std::sort(candidates_.begin(), candidates_.end());
+      candidates_.erase(std::unique(candidates_.begin(), candidates_.end()), candidates_.end());
+    }
     seconds_[0] += now() - start;
     scan(data, candidates_, below, out);
   }
@@ -1856,7 +1862,7 @@ class CollisionNarrow {
     double *out;
     nb::object result = new_vector(pairs.size(), out);
     for (size_t i = 0; i < pairs.size(); ++i)
-      out[i] = pinocchio::computeDistance(geometry_, gdata_, checked_pair(pairs[i])).min_distance;
+      out[i] = distance_apart(checked_pair(pairs[i]));
     return result;
   }
 
@@ -1893,7 +1899,7 @@ class CollisionNarrow {
     if (n == 0) return 1.0;
     const double *d0 = start_.data(), *low = floor_at_.data();
     end_.resize(n);
-    distances_at(q, dq, 1.0, pairs);
+    distances_at(q, dq, 1.0, pairs, low);
     bool holds = true;
     double fraction = INFINITY;
     for (size_t i = 0; i < n; ++i) {
@@ -1903,7 +1909,7 @@ class CollisionNarrow {
     if (holds) return 1.0;
     fraction = 0.9 * fraction;  // (no falling pair, only NaN distances: infinity, refused below)
     if (fraction > 0 && std::isfinite(fraction)) {
-      distances_at(q, dq, fraction, pairs);
+      distances_at(q, dq, fraction, pairs, low);
       for (size_t i = 0; i < n; ++i)
         if (!(end_[i] >= low[i])) return 0.0;
       return fraction;
@@ -1914,7 +1920,7 @@ class CollisionNarrow {
  private:
   // end_ = the pairs' distances at q (+) fraction dq (the kinematics in trial_)
   void distances_at(const double *q, const double *dq, double fraction,
-                    const std::vector<Eigen::Index> &pairs) {
+                    const std::vector<Eigen::Index> &pairs, const double *low) {
     const Eigen::Map<const Eigen::VectorXd> q0(q, model_.nq), v(dq, model_.nv);
     trial_q_.resize(model_.nq);
     if (fraction == 1.0)
@@ -1923,9 +1929,30 @@ class CollisionNarrow {
       pinocchio::integrate(model_, q0, (fraction * v).eval(), trial_q_);
     pinocchio::forwardKinematics(model_, *trial_, trial_q_);
     pinocchio::updateGeometryPlacements(model_, *trial_, geometry_, gdata_);
-    for (size_t i = 0; i < pairs.size(); ++i)
-      end_[i] = pinocchio::computeDistance(geometry_, gdata_, pinocchio::PairIndex(pairs[i]))
-                    .min_distance;
+    for (size_t i = 0; i < pairs.size(); ++i) {
+      const pinocchio::PairIndex pair(pairs[i]);
+      const pinocchio::CollisionPair &ids = geometry_.collisionPairs[pair];
+      // a pair that cannot have moved down to its floor holds without Coal (see operator())
+      if (coherent_ && floor_[pair] >= low[i] &&
+          moved_less(gdata_.oMg[ids.first], gdata_.oMg[ids.second], placed_[pair],
+                     extent_[ids.first], extent_[ids.second], floor_[pair] - low[i])) {
+        end_[i] = INFINITY;
+        continue;
+      }
+      end_[i] = distance_apart(pair);
+    }
+  }
+
+  // Coal's distance of a pair at the present placements, its GJK warm start left as it was
+  // (a trial placement's must not start the next tick's): the Python path's pair_distances
+  double distance_apart(pinocchio::PairIndex pair) {
+    coal::DistanceRequest &request = gdata_.distanceRequests[pair];
+    const coal::Vec3s guess = request.cached_gjk_guess;
+    const coal::support_func_guess_t support_guess = request.cached_support_func_guess;
+    const double d = pinocchio::computeDistance(geometry_, gdata_, pair).min_distance;
+    request.cached_gjk_guess = guess;
+    request.cached_support_func_guess = support_guess;
+    return d;
   }
 
   pinocchio::PairIndex checked_pair(Eigen::Index k) const {

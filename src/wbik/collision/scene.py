@@ -32,6 +32,9 @@ from .pairs import collision_geometry, select_pairs
 
 DEFAULT_SAFETY_DISTANCE = 0.01  # m
 DEFAULT_INFLUENCE_DISTANCE = 0.05  # m
+# Up to this many pairs the kernel takes every pair as a candidate, its temporal coherence
+# as the broad phase (cheaper than the AABB tree's update and traversal; docs/kernel.md)
+EVERY_PAIR_LIMIT = 2000
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -151,7 +154,8 @@ class CollisionScene:
         # Python path)
         self._compiled = None if not kernel.active() else kernel.compiled.CollisionNarrow(
             self.model, geometry, self.geometry_data, self._joint_a.tolist(),
-            self._joint_b.tolist(), broad=self._broad, unbounded=self._unbounded)
+            self._joint_b.tolist(), broad=self._broad if len(pairs) > EVERY_PAIR_LIMIT else None,
+            unbounded=self._unbounded)
         self._cache_key = None
         self._last: Distances | None = None
         self._pending = None  # the kernel object holding the last distances, read on demand
@@ -220,7 +224,7 @@ class CollisionScene:
             self._broad.update(False)
             callback = pin.CollisionCallBackCollect(geometry, gdata, False)
             self._broad.collide(callback)
-            candidates = (*callback.pair_indexes, *self._unbounded)
+            candidates = sorted({*callback.pair_indexes, *self._unbounded})
             # Coal's collision test with the security margin d_i says exactly which
             # candidates are within d_i (tested), at about a third of a distance's cost
             collide = pin.computeCollision
@@ -244,13 +248,21 @@ class CollisionScene:
 
     def pair_distances(self, conf: Configuration, pairs) -> np.ndarray:
         """The signed distances of the given pairs (indices into ``pairs``) at conf
-        (updated), whatever they are; no broad phase, no rows, no cache."""
+        (updated), whatever they are; no broad phase, no rows, no cache, and Coal's warm
+        starts left as they were (a trial step's placements must not start the next
+        tick's distances)."""
         self._cache_key = None  # the placements no longer match the cached configuration
         if self._compiled is not None:
             return self._compiled.pair_distances(conf.data, list(pairs))
-        geometry, gdata, distance = self.geometry, self.geometry_data, pin.computeDistance
+        geometry, gdata = self.geometry, self.geometry_data
         pin.updateGeometryPlacements(self.model, conf.data, geometry, gdata)
-        return np.array([distance(geometry, gdata, int(k)).min_distance for k in pairs])
+        out = np.empty(len(pairs))
+        for i, k in enumerate(pairs):  # (each GJK warm start left as it was: see _narrow)
+            request = gdata.distanceRequests[int(k)]
+            guess = request.cached_gjk_guess.copy(), request.cached_support_func_guess.copy()
+            out[i] = pin.computeDistance(geometry, gdata, int(k)).min_distance
+            request.cached_gjk_guess, request.cached_support_func_guess = guess
+        return out
 
     def compiled_limit_step(self, conf: Configuration, dq: np.ndarray, D: Distances,
                             near: float, floor: float) -> float | None:

@@ -130,9 +130,11 @@ class ProxsuiteBackend:
             qp.settings.eps_rel = 0.0
             # Warm-started from the last tick, proxqp can stop after one iteration with tiny
             # residuals but a wrong active bound (seen: 2e-5 rad off, 0.1 % of the cost);
-            # the duality gap catches it, for two more iterations.
+            # the duality gap catches it, for two more iterations. The gap is in cost units,
+            # and a tick's cost is small (1e-6 on a 5 ms panda tick): at eps it let a row
+            # stay 4e-9 short of active, the step 2.5e-6 rad off daqp's.
             qp.settings.check_duality_gap = True
-            qp.settings.eps_duality_gap_abs = self._eps
+            qp.settings.eps_duality_gap_abs = 1e-3 * self._eps
             qp.settings.eps_duality_gap_rel = 0.0
             qp.settings.verbose = False
             entry = self._solvers[key] = [qp, False]
