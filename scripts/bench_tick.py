@@ -295,7 +295,8 @@ class _TimedBroadPhase:
 def cost_split(name: str, backend: str, ticks: int, warmup: int) -> dict:
     """Per-tick mean us of the parts of a wbik tick with collisions: on the kernel path,
     from the kernel's own clocks over its one call per tick (StackKernel.seconds,
-    CollisionNarrow.seconds); on the Python path, from wrappers (~1 us per wrapped call)."""
+    CollisionNarrow.seconds; the scenarios' obstacles stand still, so every tick is one
+    call); on the Python path, from wrappers (~1 us per wrapped call)."""
     bench = WbikCollisionTick(name, backend)
     scene, stack = bench.scene, bench.solver.stack
     bench.reset()
@@ -321,7 +322,7 @@ def cost_split(name: str, backend: str, ticks: int, warmup: int) -> dict:
         "kernel's one call": us(sum(tick)),
         "  placements + broad phase": us(phases[0]),
         "  narrow phase (Coal)": us(phases[1]),
-        "  distance rows + damper bounds": us(tick[0] - phases[0] - phases[1]),
+        "  distance rows": us(phases[2]),
         "  build (tasks, H, g, box)": us(tick[1]),
         "  QP (daqp)": us(tick[2]),
         "  step check": us(tick[3]),

@@ -674,7 +674,8 @@ def test_a_contact_tick_and_its_step_in_one_kernel_call_is_solve_then_integrate(
 def _panda_squeezed(robot, fused: bool, ticks: int = 160, record: bool = False):
     """The panda's hand starting between two balls (inside d_s: relaxed ticks) that move off
     aside (ticks 10-19: obstacles with a velocity), then driven into a wall while it turns
-    (active rows, shortened steps). fused: solver.step, else solve then integrate; record:
+    (active rows, shortened steps), its gain lowered at tick 120. fused: solver.step, else
+    solve then integrate; record:
     the scene's distances read after each step, as ``wbik.run`` does. Per tick: (q, dq and
     the reports)."""
     hand_frame = robot.frame_id("panda_hand")
@@ -706,6 +707,8 @@ def _panda_squeezed(robot, fused: bool, ticks: int = 160, record: bool = False):
         else:
             dq = solver.solve(conf, 0.01)
             conf.integrate(dq)
+        if k == 120:  # (a new gain between a tick and the reading of its rows)
+            avoidance.gain = 1.5
         report = solver.report
         out.append((conf.q.copy(), dq, report.ok, report.status, report.step_fraction,
                     dict(report.relaxed), avoidance.active_rows(dq), avoidance.labels,
@@ -902,12 +905,14 @@ def test_the_collision_step_check_is_the_same_on_both_paths(monkeypatch):
 
 
 @needs_kernel
-@pytest.mark.parametrize("name", ["talos", "panda"])
-def test_pairs_left_out_by_coherence_are_the_ones_out_of_range(monkeypatch, name):
+@pytest.mark.parametrize("name, exact", [("talos", False), ("panda", False), ("panda", True)])
+def test_pairs_left_out_by_coherence_are_the_ones_out_of_range(monkeypatch, name, exact):
     """Along a smooth path (small steps, as ticks are), the kernel leaves out candidates
-    whose last distance, less how far their geometries moved since, is still out of range:
-    it must find exactly the Python path's pairs, distances and witness points at every
-    step (the Python path tests every candidate with Coal), and leave some out."""
+    whose last distance, less how far their geometries moved since, is still out of range,
+    and takes Coal's margin test alone for those out of range when last seen: it must find
+    exactly the Python path's pairs, distances and witness points at every step (the Python
+    path tests every candidate with Coal), and leave some out; on hulls and on the exact
+    meshes."""
     robot = load(name)
     model, conf, rng = robot.model, wbik.Configuration(robot), np.random.default_rng(7)
     q_from = random_configuration(robot, rng)
@@ -918,9 +923,9 @@ def test_pairs_left_out_by_coherence_are_the_ones_out_of_range(monkeypatch, name
         wbik.Obstacle("ball", "sphere", pin.SE3(np.eye(3), above_hand), radius=0.1),
         wbik.Obstacle("floor", "plane", pin.SE3(np.eye(3), np.array([0.0, 0.0, 0.02])))]
     scenes = {compiled: on_path(monkeypatch, compiled, lambda: wbik.CollisionScene(  # noqa: B023
-        robot, obstacles, self_collision=name == "talos", influence_distance=0.08))
-        for compiled in (True, False)}
-    skipped = found = 0
+        robot, obstacles, self_collision=name == "talos", influence_distance=0.08,
+        exact_meshes=exact)) for compiled in (True, False)}
+    skipped = found = tested = 0
     for _ in range(3):
         q_to = pin.integrate(model, q_from, 0.6 * rng.uniform(-1, 1, model.nv))
         for s in np.linspace(0.0, 1.0, 40):
@@ -929,9 +934,10 @@ def test_pairs_left_out_by_coherence_are_the_ones_out_of_range(monkeypatch, name
             for key in ("pair", "d", "p_a", "p_b", "n"):
                 assert np.array_equal(getattr(ours, key), getattr(reference, key)), key
             skipped += scenes[True]._compiled.skipped
+            tested += scenes[True]._compiled.tested
             found += len(ours)
         q_from = q_to
-    assert found >= 30 and skipped >= 100, (found, skipped)
+    assert found >= 30 and skipped >= 100 and tested >= 10, (found, skipped, tested)
 
 
 def test_switched_off_the_python_path_runs_and_says_so(monkeypatch, robots):

@@ -1669,8 +1669,9 @@ class CollisionNarrow {
  public:
   // joint_a, joint_b: per pair of the geometry model, the joint carrying each geometry
   // broad: the scene's broad-phase manager (a pin.BroadPhaseManager_DynamicAABBTree-
-  // CollisionManager on this geometry; None: no `near`); unbounded: the pairs it cannot
-  // see (a half-space's), candidates always
+  // CollisionManager on this geometry; None: `near` takes every pair as a candidate, temporal
+  // coherence as its broad phase); unbounded: the pairs it cannot see (a half-space's),
+  // candidates always
   // coherent: leave out the candidates proven out of range (see operator()); false: Coal's
   // margin test and distance for every candidate, as the Python path
   CollisionNarrow(nb::object model, nb::object geometry, nb::object geometry_data,
@@ -1701,6 +1702,10 @@ class CollisionNarrow {
     const size_t pairs = geometry_.collisionPairs.size();
     floor_.assign(pairs, -INFINITY);
     out_.assign(pairs, 0);
+    for (const pinocchio::CollisionPair &ids : geometry_.collisionPairs)
+      shapes_.push_back(
+          geometry_.geometryObjects[ids.first].geometry->getObjectType() == coal::OT_GEOM &&
+          geometry_.geometryObjects[ids.second].geometry->getObjectType() == coal::OT_GEOM);
     placed_.resize(pairs);
   }
 
@@ -1711,9 +1716,11 @@ class CollisionNarrow {
   // move (in the world, or either in the other's frame), and a point within r of a centre c
   // moves by at most |M c - M0 c| + r |R - R0| (see moved). A candidate whose last computed
   // distance, less that bound, is still at or above `below` is out of range without a Coal
-  // call. Otherwise Coal's distance decides; for a pair found out of range its GJK warm start
-  // is put back as it was, so the pairs in range get the very numbers of the Python path
-  // (which tests the others with Coal's margin test, leaving that warm start alone).
+  // call. A pair out of range when last computed gets Coal's margin test next (see scan);
+  // otherwise, or when the test finds it within `below`, Coal's distance decides. A pair
+  // found out of range gets its GJK warm start put back as it was, so the pairs in range get
+  // the very numbers of the Python path (which tests the others with Coal's margin test,
+  // leaving that warm start alone).
   nb::tuple operator()(nb::handle data_obj, const std::vector<Eigen::Index> &candidates,
                        double below) {
     scan(wrapped<Data>(data_obj, "a pin.Data"), candidates, below, last_);
@@ -1721,7 +1728,8 @@ class CollisionNarrow {
   }
 
   // CollisionScene.distances' whole pass at `data`'s kinematics: the geometry placements,
-  // the broad phase (its candidates, then the unbounded pairs), then operator() on them.
+  // the candidates (every pair without a broad phase; else the broad phase's and the
+  // unbounded pairs, in pair order), then operator() on them.
   nb::tuple near(nb::handle data_obj, double below) {
     near_into(wrapped<Data>(data_obj, "a pin.Data"), below, last_);
     return last_.arrays();
@@ -1802,12 +1810,16 @@ class CollisionNarrow {
         continue;
       }
       // Out of range when last seen: Coal's margin test first (the Python path's), a third of
-      // a distance's cost; when it finds the pair out of range again, its GJK's lower bound
-      // of the distance is the pair's new floor.
+      // a distance's cost. When it finds the pair out of range again, the distance is at
+      // least the margin, and at least Coal's lower bound of it: between two shapes (hulls,
+      // primitives) GJK's, the margin taken off; on a mesh the least of its bounding
+      // volumes' (the margin not taken off) and its triangles' (taken off).
       const double margin = gdata_.collisionRequests[pair].security_margin;
       if (out_[pair] && margin >= below && !pinocchio::computeCollision(geometry_, gdata_, pair)) {
-        const double bound = gdata_.collisionResults[pair].distance_lower_bound + margin;
-        floor_[pair] = std::isfinite(bound) ? bound - COHERENCE_SLACK : -INFINITY;
+        double bound = gdata_.collisionResults[pair].distance_lower_bound;
+        if (shapes_[pair]) bound += margin;
+        floor_[pair] = (std::isfinite(bound) && bound < 1e300 ? std::max(bound, margin) : margin) -
+                       COHERENCE_SLACK;
         last = {Ma, Mb};
         ++tested_;
         continue;
@@ -1872,7 +1884,8 @@ class CollisionNarrow {
   // floor: 1 when the full step does (or none is checked), else the fraction at which the
   // worst pair's interpolated distance meets its floor, less a tenth, if that holds, else 0.
   // The trial configurations' kinematics go into the kernel's own Data; the geometry
-  // placements and Coal's results are left at the last trial, as pair_distances leaves them.
+  // placements are left at the last trial, as pair_distances leaves them (Coal's results
+  // too, for the pairs the trial computed: one that provably holds is not computed).
   double limit_step(Values q, Values dq, Indices all_pairs, Values d, double near,
                     double floor) {
     if (q.size() != size_t(model_.nq) || dq.size() != size_t(model_.nv) ||
@@ -2043,6 +2056,7 @@ class CollisionNarrow {
   std::vector<Extent> extent_;  // per geometry
   std::vector<double> floor_;   // per pair: a lower bound of its distance at placed_ (m)
   std::vector<char> out_;       // per pair: out of range when last computed
+  std::vector<char> shapes_;    // per pair: both geometries shapes (no mesh, height field, octree)
   std::vector<Placed> placed_;  // per pair
   size_t skipped_ = 0;          // candidates of the last call left out by coherence, ...
   size_t tested_ = 0;           // ... by Coal's margin test alone
@@ -2143,9 +2157,9 @@ class CollisionDamper {
 // A collision tick in one call: the damper's rows written at conf (see CollisionDamper),
 // the tick built and solved under them (solve_rows), the step shortened by limit_step's
 // fraction (step_fraction), then taken by conf's integration: the new q. None when there is
-// no step: last_flag_ <= 0 (daqp's exitflag; the caller finishes the tick, elastic mode
-// included, from the damper's rows), or 0 for a step that is not finite or whose q (+) dq
-// is not.
+// no step (last_flag_ <= 0: daqp's exitflag, or 0 for a step that is not finite; the caller
+// finishes the tick, elastic mode included, from the damper's rows), or when q (+) dq is not
+// finite (last_flag_ > 0, dq written, shortened).
 nb::object StackKernel::step_collisions(nb::handle conf, double dt, Daqp &daqp, Buffer dq,
                                         CollisionDamper &rows, bool fresh,
                                         double rank_tolerance, Integrator &integrate) {
@@ -2173,7 +2187,6 @@ nb::object StackKernel::step_collisions(nb::handle conf, double dt, Daqp &daqp, 
   lap(3);
   nb::object q_new = integrate.take(q, dq.data());
   lap(4);
-  if (q_new.is_none()) last_flag_ = 0;
   return q_new;
 }
 

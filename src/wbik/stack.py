@@ -292,8 +292,8 @@ class Stack:
         poses (no projection), shortened first as collision avoidance's ``limit_step``
         would (``step_fraction``): (the new q, daqp's exitflag). q is None when the caller
         must finish the tick (flag <= 0, ``qp`` then holds the tick's rows; or flag > 0 with
-        dq written and a step to project, or q (+) dq not finite); None (no call) when the
-        rows are not bound this tick (solve_compiled binds them)."""
+        dq written and a step to project, or q (+) dq not finite: see ``steps_collisions``);
+        None (no call) when the rows are not bound this tick (solve_compiled binds them)."""
         self._ready_compiled(conf, dt)
         self.step_fraction = 1.0
         if self._collisions is not None:
@@ -318,12 +318,17 @@ class Stack:
                                          conf._integrate)
         flag = self._kernel.last_flag
         avoidance.kernel_ticked(stamp)
-        if q is None:
-            if flag < 0:  # (elastic mode: the tick's rows, as the kernel found them)
-                self.qp.constraints = self.constraint_rows(conf, dt)
-            return None, flag
+        if flag < 0:  # (elastic mode: the tick's rows, as the kernel found them)
+            self.qp.constraints = self.constraint_rows(conf, dt)
         self.step_fraction = self._kernel.step_fraction
         return q, flag
+
+    @property
+    def steps_collisions(self) -> bool:
+        """Whether ``step_bound_compiled`` takes this stack's collision ticks in the kernel
+        (a q of None with flag > 0 is then a step that q (+) dq cannot take, not one to
+        project)."""
+        return self._collisions is not None
 
     def step_compiled(self, conf: Configuration, dt: float, daqp, dq: np.ndarray):
         """solve_compiled for a stack without general rows, the step then taken by conf's

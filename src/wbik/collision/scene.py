@@ -236,9 +236,10 @@ class CollisionScene:
 
     def fresh(self, conf: Configuration) -> bool:
         """Before the kernel finds the pairs within range at conf itself: the obstacles
-        placed, and whether it must (False: they are cached at conf)."""
+        placed, and whether it must (False: ``distances(conf)`` found them, the narrow
+        phase holds them)."""
         self._place_obstacles()
-        return conf.stamp != self._cache_key or self.last is None
+        return conf.stamp != self._cache_key or self._pending is not None or self._last is None
 
     def found_by(self, source, key) -> None:
         """The kernel found this tick's pairs within range: ``source.found()`` gives them

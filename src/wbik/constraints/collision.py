@@ -65,9 +65,9 @@ class CollisionAvoidance:
         self._lower = np.zeros(0)
         self._trial = None  # a scratch Configuration for limit_step
         self._damper = kernel.compiled.damper_lower if scene.compiled else damper_lower
-        self._compiled = self._compiled_slot = None  # compiled_rows' CollisionDamper
+        self._compiled = self._compiled_key = None  # compiled_rows' CollisionDamper, its key
         self._upper = np.zeros(0)  # +inf, as many as the rows (a view of it)
-        self._stale = False  # the last tick's rows are the kernel's (CollisionDamper's)
+        self._stale = None  # the CollisionDamper whose rows were the last tick's, unread
 
     @property
     def gain(self) -> float:
@@ -80,7 +80,6 @@ class CollisionAvoidance:
             raise WbikError(f"collision gain must be > 0 m/s, got {gain}")
         self._gain = float(gain)
         self._checked_dt = None
-        self._compiled = None  # (the kernel's rows hold the gain: made anew)
 
     @property
     def aim(self) -> float:
@@ -109,7 +108,7 @@ class CollisionAvoidance:
         self._rows, self._pairs = D.rows, D.pair
         self._lower = self._damper(D.d, D.approach, dt, self.gain, self.aim,
                                    ds - STEP_TOLERANCE, ds, scene.influence_distance)
-        self._stale = False
+        self._stale = None
         if len(self._upper) < len(D):
             self._upper = np.full(2 * len(D), INF)
         return self._rows, self._lower, self._upper[:len(D)]
@@ -126,25 +125,26 @@ class CollisionAvoidance:
         fresh = scene.fresh(conf)
         if scene.moving:
             return None
-        if self._compiled is None or self._compiled_slot != slot:
-            ds = scene.safety_distance
+        ds, di = scene.safety_distance, scene.influence_distance
+        key = (slot, self.gain, ds, di)  # (the damper holds them: made anew when one changes)
+        if key != self._compiled_key:
             self._compiled = kernel.compiled.CollisionDamper(
-                scene._compiled, slot, self.gain, self.aim, ds - STEP_TOLERANCE, ds,
-                scene.influence_distance, ds + CHECK_BAND, ds - STEP_TOLERANCE)
-            self._compiled_slot = slot
+                scene._compiled, slot, self.gain, self.aim, ds - STEP_TOLERANCE, ds, di,
+                ds + CHECK_BAND, ds - STEP_TOLERANCE)
+            self._compiled_key = key
         return self._compiled, fresh
 
     def kernel_ticked(self, stamp) -> None:
         """After the kernel's tick at conf's stamp: this tick's rows and the scene's
         distances are the kernel's, read when asked for."""
-        self._stale = True
-        self.scene.found_by(self._compiled, None if self._compiled.checked else stamp)
+        self._stale = damper = self._compiled
+        self.scene.found_by(damper, None if damper.checked else stamp)
 
     def _settle(self) -> None:
-        if self._stale:  # (the kernel's tick: its rows, read once asked for)
-            self._pairs, *_, self._rows = self._compiled.found()
-            self._lower = self._compiled.lower()
-            self._stale = False
+        if self._stale is not None:  # (the kernel's tick: its rows, read once asked for)
+            self._pairs, *_, self._rows = self._stale.found()
+            self._lower = self._stale.lower()
+            self._stale = None
 
     @property
     def row_ids(self) -> np.ndarray:

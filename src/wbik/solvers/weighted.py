@@ -131,7 +131,8 @@ class WeightedSolver:
             if taken is None:  # (rows not bound this tick)
                 return solve_then_integrate(self, conf, dt)
             q, flag = taken
-            if q is None:  # the tick finished here, as solve would (the step not taken)
+            if q is None and (flag <= 0 or not stack.steps_collisions):
+                # the tick finished here, as solve would (the step not taken)
                 dq = self._finish(conf, dt, flag, dq, t0)
                 conf.integrate(dq)
                 return dq
