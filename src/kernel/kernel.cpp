@@ -1669,15 +1669,18 @@ class CollisionNarrow {
  public:
   // joint_a, joint_b: per pair of the geometry model, the joint carrying each geometry
   // broad: the scene's broad-phase manager (a pin.BroadPhaseManager_DynamicAABBTree-
-  // CollisionManager on this geometry; None: `near` takes every pair as a candidate, temporal
-  // coherence as its broad phase); unbounded: the pairs it cannot see (a half-space's),
-  // candidates always
+  // CollisionManager on this geometry; None: `near` takes every pair as a candidate);
+  // unbounded: the pairs it cannot see (a half-space's), candidates always
   // coherent: leave out the candidates proven out of range (see operator()); false: Coal's
   // margin test and distance for every candidate, as the Python path
+  // every_pair (with coherent): `near` takes every pair as a candidate, temporal coherence
+  // as its broad phase, unless a geometry moved further than `below` since the last call
   CollisionNarrow(nb::object model, nb::object geometry, nb::object geometry_data,
                   std::vector<Eigen::Index> joint_a, std::vector<Eigen::Index> joint_b,
-                  nb::object broad, std::vector<Eigen::Index> unbounded, bool coherent)
-      : coherent_(coherent), objects_{model, geometry, geometry_data, broad},
+                  nb::object broad, std::vector<Eigen::Index> unbounded, bool coherent,
+                  bool every_pair)
+      : coherent_(coherent), every_pair_(every_pair && coherent),
+        objects_{model, geometry, geometry_data, broad},
         model_(wrapped<Model>(model, "a pin.Model")),
         geometry_(wrapped<pinocchio::GeometryModel>(geometry, "a pin.GeometryModel")),
         gdata_(wrapped<pinocchio::GeometryData>(geometry_data, "a pin.GeometryData")),
@@ -1762,7 +1765,8 @@ class CollisionNarrow {
   void near_into(const Data &data, double below, Found &out) {
     const double start = now();
     pinocchio::updateGeometryPlacements(model_, data, geometry_, gdata_);
-    if (broad_ == nullptr) {  // every pair a candidate: temporal coherence is the broad phase
+    if (broad_ == nullptr || (every_pair_ && jump() <= below)) {
+      // every pair a candidate: temporal coherence is the broad phase
       candidates_.resize(geometry_.collisionPairs.size());
       for (size_t k = 0; k < candidates_.size(); ++k) candidates_[k] = Eigen::Index(k);
     } else {  // (in pair order, as the Python path takes them)
@@ -1781,6 +1785,21 @@ class CollisionNarrow {
   // seconds spent so far in: the placements and the broad phase (near), the narrow phase
   // (Coal's tests and distances), the distance rows
   const std::array<double, 3> &seconds() const { return seconds_; }
+
+  // How far any geometry moved since the last pass (moved; infinite at the first): after a
+  // jump (converged IK's next start) coherence proves few pairs out of range, and the broad
+  // phase is cheaper.
+  double jump() {
+    const size_t n = gdata_.oMg.size();
+    double most = INFINITY;
+    if (seen_.size() == n) {
+      most = 0.0;
+      for (size_t g = 0; g < n; ++g)
+        if (!std::isinf(extent_[g].radius)) most = std::max(most, moved(gdata_.oMg[g], seen_[g], extent_[g]));
+    }
+    seen_.assign(gdata_.oMg.begin(), gdata_.oMg.end());
+    return most;
+  }
 
   // what the last near or call found (its own buffers)
   const Found &last() const { return last_; }
@@ -2040,7 +2059,7 @@ class CollisionNarrow {
 
   using BroadPhase = pinocchio::BroadPhaseManagerTpl<coal::DynamicAABBTreeCollisionManager>;
 
-  bool coherent_;
+  bool coherent_, every_pair_;
   nb::object objects_[4];  // model, geometry, geometry data, broad phase: kept alive
   const Model &model_;
   const pinocchio::GeometryModel &geometry_;
@@ -2058,6 +2077,7 @@ class CollisionNarrow {
   std::vector<char> out_;       // per pair: out of range when last computed
   std::vector<char> shapes_;    // per pair: both geometries shapes (no mesh, height field, octree)
   std::vector<Placed> placed_;  // per pair
+  std::vector<pinocchio::SE3> seen_;  // per geometry: its placement at the last near (jump)
   size_t skipped_ = 0;          // candidates of the last call left out by coherence, ...
   size_t tested_ = 0;           // ... by Coal's margin test alone
   size_t candidates_seen_ = 0;  // the last call's candidates
@@ -2221,10 +2241,12 @@ NB_MODULE(_kernel, m) {
         nb::arg("influence"));
   nb::class_<CollisionNarrow>(m, "CollisionNarrow")
       .def(nb::init<nb::object, nb::object, nb::object, std::vector<Eigen::Index>,
-                    std::vector<Eigen::Index>, nb::object, std::vector<Eigen::Index>, bool>(),
+                    std::vector<Eigen::Index>, nb::object, std::vector<Eigen::Index>, bool,
+                    bool>(),
            nb::arg("model"), nb::arg("geometry"), nb::arg("geometry_data"), nb::arg("joint_a"),
            nb::arg("joint_b"), nb::arg("broad") = nb::none(),
-           nb::arg("unbounded") = std::vector<Eigen::Index>(), nb::arg("coherent") = true)
+           nb::arg("unbounded") = std::vector<Eigen::Index>(), nb::arg("coherent") = true,
+           nb::arg("every_pair") = false)
       .def("__call__", &CollisionNarrow::operator(), nb::arg("data"), nb::arg("candidates"),
            nb::arg("below"))
       .def("near", &CollisionNarrow::near, nb::arg("data"), nb::arg("below"))

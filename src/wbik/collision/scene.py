@@ -33,7 +33,8 @@ from .pairs import collision_geometry, select_pairs
 DEFAULT_SAFETY_DISTANCE = 0.01  # m
 DEFAULT_INFLUENCE_DISTANCE = 0.05  # m
 # Up to this many pairs the kernel takes every pair as a candidate, its temporal coherence
-# as the broad phase (cheaper than the AABB tree's update and traversal; docs/kernel.md)
+# as the broad phase (cheaper than the AABB tree's update and traversal), unless the
+# geometry jumped further than the influence distance since its last pass (docs/kernel.md)
 EVERY_PAIR_LIMIT = 2000
 
 
@@ -154,8 +155,8 @@ class CollisionScene:
         # Python path)
         self._compiled = None if not kernel.active() else kernel.compiled.CollisionNarrow(
             self.model, geometry, self.geometry_data, self._joint_a.tolist(),
-            self._joint_b.tolist(), broad=self._broad if len(pairs) > EVERY_PAIR_LIMIT else None,
-            unbounded=self._unbounded)
+            self._joint_b.tolist(), broad=self._broad, unbounded=self._unbounded,
+            every_pair=len(pairs) <= EVERY_PAIR_LIMIT)
         self._cache_key = None
         self._last: Distances | None = None
         self._pending = None  # the kernel object holding the last distances, read on demand
