@@ -307,12 +307,8 @@ def cost_split(name: str, backend: str, ticks: int, warmup: int) -> dict:
     kernel, narrow = stack._kernel, scene._compiled
     tick0, narrow0 = kernel.seconds, narrow.seconds
     counts = []
-    total = 0.0
-    for i in range(ticks):
-        start = time.perf_counter()
-        bench.tick(warmup + i)
-        total += time.perf_counter() - start
-        counts.append((narrow.candidates, narrow.skipped, narrow.tested, len(scene.last)))
+    total = _run_ticks(bench, ticks, warmup, lambda: counts.append(
+        (narrow.candidates, narrow.skipped, narrow.tested, len(scene.last))))
     tick = [b - a for a, b in zip(tick0, kernel.seconds)]
     phases = [b - a for a, b in zip(narrow0, narrow.seconds)]
     us = lambda s: 1e6 * s / ticks  # noqa: E731
@@ -335,6 +331,17 @@ def cost_split(name: str, backend: str, ticks: int, warmup: int) -> dict:
     }
 
 
+def _run_ticks(bench, ticks: int, warmup: int, after) -> float:
+    """Seconds the ticks after the warm-up took, after() called (untimed) after each."""
+    total = 0.0
+    for i in range(ticks):
+        start = time.perf_counter()
+        bench.tick(warmup + i)
+        total += time.perf_counter() - start
+        after()
+    return total
+
+
 def _python_cost_split(bench, ticks: int, warmup: int) -> dict:
     scene, solver, stack = bench.scene, bench.solver, bench.solver.stack
     avoid = [c for c in stack.constraints if isinstance(c, wbik.CollisionAvoidance)][0]
@@ -344,17 +351,21 @@ def _python_cost_split(bench, ticks: int, warmup: int) -> dict:
     avoid.rows = _Timed(avoid.rows)
     build = stack.build = _Timed(stack.build)
     one_call = stack.solve_compiled = _Timed(stack.solve_compiled)
-    qp = solver.backend.solve = _Timed(solver.backend.solve)
+    backend = solver.backend  # (general rows go to solve_stacked where the back end has it)
+    names = [name for name in ("solve", "solve_stacked") if hasattr(backend, name)]
+    qp = [_Timed(getattr(backend, name)) for name in names]
+    for name, timed in zip(names, qp):
+        setattr(backend, name, timed)
+    qp_total, qp_calls = (lambda: sum(t.total for t in qp)), (lambda: sum(t.calls for t in qp))
     step = stack.finish_step = _Timed(stack.finish_step)
     pair_d = scene.pair_distances = _Timed(scene.pair_distances)
     rows_in_d = []
-    total = 0.0
-    for i in range(ticks):
-        start = time.perf_counter()
-        bench.tick(warmup + i)
-        total += time.perf_counter() - start
+
+    def count() -> None:
         if scene.last is not None:
             rows_in_d.append(len(scene.last))
+
+    total = _run_ticks(bench, ticks, warmup, count)
     # distances is called by rows (first, computes) and by limit_step (cached)
     d_total = scene.distances.total
     broad = scene._broad.total
@@ -374,12 +385,12 @@ def _python_cost_split(bench, ticks: int, warmup: int) -> dict:
         "build + QP w/o collision rows": us(build.total + one_call.total
                                             - avoid.rows.total),
         "  one-call ticks (build + QP)": one_call.calls / ticks,
-        "QP solve apart (backend.solve)": us(qp.total),
-        "  QP calls per tick": qp.calls / ticks,
+        "QP solve apart (the back end)": us(qp_total()),
+        "  QP calls per tick": qp_calls() / ticks,
         "step check (finish_step)": us(step.total),
         "  of which pair_distances": us(pair_d.total),
         "rest (integrate, targets, report)": us(total - build.total - one_call.total
-                                                - qp.total - step.total),
+                                                - qp_total() - step.total),
         "pairs within d_i per tick (mean)": float(np.mean(rows_in_d)) if rows_in_d else 0.0,
     }
 

@@ -642,15 +642,9 @@ def test_contact_and_polygon_rows_written_by_the_kernel_give_the_same_run(monkey
     assert relaxed == relaxed_apart == 10 and np.abs(one - apart).max() < 1e-12
 
 
-@needs_kernel
-def test_a_contact_tick_and_its_step_in_one_kernel_call_is_solve_then_integrate(monkeypatch,
-                                                                              robots):
-    """solver.step on contacts and a support polygon whose rows the kernel writes: the tick
-    and its integration in one call where the step needs no projection, else finished in
-    Python (a step that ends a contact off its pose, a contact that cannot hold, the rows
-    bound again when the left foot lifts): exactly solve then integrate, tick for tick."""
-    monkeypatch.setenv("WBIK_KERNEL", "1")
-    robot = robots("talos")
+def _spy_bound_steps(monkeypatch) -> list[str]:
+    """What each Stack.step_bound_compiled call did, from now on: "unbound" (no call), "taken"
+    (the step taken in the kernel) or "finished" (the tick finished in Python)."""
     taken = []
     original = wbik.Stack.step_bound_compiled
 
@@ -661,6 +655,19 @@ def test_a_contact_tick_and_its_step_in_one_kernel_call_is_solve_then_integrate(
         return out
 
     monkeypatch.setattr(wbik.Stack, "step_bound_compiled", spy)
+    return taken
+
+
+@needs_kernel
+def test_a_contact_tick_and_its_step_in_one_kernel_call_is_solve_then_integrate(monkeypatch,
+                                                                              robots):
+    """solver.step on contacts and a support polygon whose rows the kernel writes: the tick
+    and its integration in one call where the step needs no projection, else finished in
+    Python (a step that ends a contact off its pose, a contact that cannot hold, the rows
+    bound again when the left foot lifts): exactly solve then integrate, tick for tick."""
+    monkeypatch.setenv("WBIK_KERNEL", "1")
+    robot = robots("talos")
+    taken = _spy_bound_steps(monkeypatch)
     for ticks, unreachable in ((60, False), (8, True)):
         (fused, _, relaxed), (apart, _, relaxed_apart) = (
             _talos_reach(robot, False, True, ticks, 0.3, unreachable, step)
@@ -729,16 +736,7 @@ def test_a_collision_tick_and_its_step_in_one_kernel_call_is_solve_then_integrat
     distances; also with the distances read between ticks (the kernel reuses them)."""
     monkeypatch.setenv("WBIK_KERNEL", "1")
     robot = robots("panda")
-    taken = []
-    original = wbik.Stack.step_bound_compiled
-
-    def spy(self, *args):
-        out = original(self, *args)
-        taken.append("unbound" if out is None else "taken" if out[0] is not None else
-                     "finished")
-        return out
-
-    monkeypatch.setattr(wbik.Stack, "step_bound_compiled", spy)
+    taken = _spy_bound_steps(monkeypatch)
     for record in (False, True):
         fused, apart = (_panda_squeezed(robot, step, record=record) for step in (True, False))
         for a, b in zip(fused, apart, strict=True):
