@@ -77,6 +77,22 @@ def test_robot_without_collision_geometry_is_a_clear_error(robots):
 
 
 # ---- adjacency --------------------------------------------------------------------------------
+def test_a_robot_cut_down_by_its_loader_has_its_own_collision_geometry():
+    """example-robot-data's talos_legs keeps the legs' joints only, but its loader leaves the
+    whole TALOS's collision model (geometries on joints the model lacks): wbik keeps the
+    geometries of its own joints, and the scene, its pairs and their distances work."""
+    robot = wbik.load_robot("talos_legs")
+    model, geometry = robot.model, robot.collision_model
+    assert geometry.ngeoms == len(robot.visual_model.geometryObjects) == 13
+    assert all(g.parentJoint < model.njoints and g.parentFrame < model.nframes
+               and model.frames[g.parentFrame].parentJoint == g.parentJoint
+               for g in geometry.geometryObjects)
+    scene = wbik.CollisionScene(robot)
+    assert len(scene.pairs) > 20
+    d = scene.all_distances(wbik.Configuration(robot))
+    assert np.all(np.isfinite(d)) and np.all(d > scene.safety_distance)
+
+
 def test_adjacent_pairs_are_parent_child_and_same_joint(robots):
     s = by_name(quiet_select(robots("talos")))
     assert len(s) == 52 * 51 // 2

@@ -501,7 +501,23 @@ def _from_example_robot_data(name: str, srdf_override: str | None = None):
     postures = {"default": np.array(wrapper.q0, dtype=float)}
     postures.update(_reference_postures(model))
     postures["neutral"] = pin.neutral(model)
-    return model, wrapper.visual_model, wrapper.collision_model, postures, floating, name, srdf
+    return (model, wrapper.visual_model, _on_model(model, wrapper.collision_model), postures,
+            floating, name, srdf)
+
+
+def _on_model(model: pin.Model, geometry: pin.GeometryModel | None):
+    """The geometry without its objects on joints or frames the model does not have: a loader
+    that cuts a robot down (example-robot-data's talos_legs keeps the legs' joints only)
+    filters its visual model but leaves the whole robot's collision model. Its collision
+    pairs are not kept (wbik selects its own)."""
+    if geometry is None or all(g.parentJoint < model.njoints and g.parentFrame < model.nframes
+                               for g in geometry.geometryObjects):
+        return geometry
+    kept = pin.GeometryModel()
+    for g in geometry.geometryObjects:
+        if g.parentJoint < model.njoints and g.parentFrame < model.nframes:
+            kept.addGeometryObject(g)
+    return kept
 
 
 def _from_urdf(spec: dict):
