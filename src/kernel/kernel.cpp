@@ -127,6 +127,9 @@ nb::object new_array(std::initializer_list<size_t> shape, T *&out) {
 
 nb::object new_vector(size_t n, double *&out) { return new_array({n}, out); }
 
+// A bound at or beyond wbik's INF (wbik/qp.py) is no bound.
+constexpr double NO_BOUND = 1e20;
+
 // Seconds on a monotonic clock: the phases of a collision tick are timed with it (a few
 // tens of ns a reading), for the benchmarks' cost split.
 inline double now() {
@@ -1061,8 +1064,8 @@ class StackKernel : public TaskRows {
     }
     return warm_.data();
   }
-  // a bound at or beyond wbik's INF (wbik/qp.py) is no bound: never in a working set
-  static int sense_at(double bound, int sense) { return std::abs(bound) < 1e20 ? sense : 0; }
+  // a bound that is no bound (NO_BOUND) is never in a working set
+  static int sense_at(double bound, int sense) { return std::abs(bound) < NO_BOUND ? sense : 0; }
 
   // The inequality rows (by key) the last solve holds at a bound: the next tick's warm start.
   void remember_rows(const Daqp &daqp, size_t mi, const int64_t *key) {
@@ -1843,17 +1846,9 @@ class CollisionNarrow {
         ++tested_;
         continue;
       }
-      const coal::DistanceRequest &request = gdata_.distanceRequests[pair];
-      const coal::Vec3s guess = request.cached_gjk_guess;
-      const coal::support_func_guess_t support_guess = request.cached_support_func_guess;
-      const double d = pinocchio::computeDistance(geometry_, gdata_, pair).min_distance;
+      const double d = distance(pair, below);
       out_[pair] = d >= below;
-      if (d < below) {
-        found_.push_back(pair);
-      } else {
-        request.cached_gjk_guess = guess;
-        request.cached_support_func_guess = support_guess;
-      }
+      if (d < below) found_.push_back(pair);
       floor_[pair] = d - COHERENCE_SLACK;
       last = {Ma, Mb};
     }
@@ -1893,7 +1888,7 @@ class CollisionNarrow {
     double *out;
     nb::object result = new_vector(pairs.size(), out);
     for (size_t i = 0; i < pairs.size(); ++i)
-      out[i] = distance_apart(checked_pair(pairs[i]));
+      out[i] = distance(checked_pair(pairs[i]));
     return result;
   }
 
@@ -1971,19 +1966,23 @@ class CollisionNarrow {
         end_[i] = INFINITY;
         continue;
       }
-      end_[i] = distance_apart(pair);
+      end_[i] = distance(pair);
     }
   }
 
-  // Coal's distance of a pair at the present placements, its GJK warm start left as it was
-  // (a trial placement's must not start the next tick's): the Python path's pair_distances
-  double distance_apart(pinocchio::PairIndex pair) {
+  // Coal's distance of a pair at the present placements, its GJK warm start put back as it
+  // was unless the distance is below `keep` (a pair within range keeps it, as the Python
+  // path's; a pair out of range, or a trial placement, must not start the next tick's: the
+  // Python path's pair_distances)
+  double distance(pinocchio::PairIndex pair, double keep = -INFINITY) {
     coal::DistanceRequest &request = gdata_.distanceRequests[pair];
     const coal::Vec3s guess = request.cached_gjk_guess;
     const coal::support_func_guess_t support_guess = request.cached_support_func_guess;
     const double d = pinocchio::computeDistance(geometry_, gdata_, pair).min_distance;
-    request.cached_gjk_guess = guess;
-    request.cached_support_func_guess = support_guess;
+    if (!(d < keep)) {
+      request.cached_gjk_guess = guess;
+      request.cached_support_func_guess = support_guess;
+    }
     return d;
   }
 
@@ -2113,7 +2112,7 @@ nb::object damper_lower(Values d, Values approach, double dt, double gain, doubl
 // A CollisionAvoidance's rows as the kernel writes them itself (StackKernel.step_collisions,
 // for a scene whose obstacles stand still: no approach): the pairs within the influence
 // distance from the scene's narrow phase, their distance rows, the damper's lower bounds,
-// no upper bound (wbik's INF), each row keyed by its pair (slot 2^32 + pair, as
+// no upper bound (NO_BOUND), each row keyed by its pair (slot 2^32 + pair, as
 // ConstraintRows.keys); then limit_step's rule on the step, with the near band and floor.
 class CollisionDamper {
  public:
@@ -2134,7 +2133,7 @@ class CollisionDamper {
       found_ = narrow_.last();
     const size_t K = found_.size();
     lower_.resize(K);
-    upper_.assign(K, 1e20);
+    upper_.resize(K, NO_BOUND);  // (every row's: no upper bound)
     keys_.resize(K);
     for (size_t i = 0; i < K; ++i) {
       lower_[i] = damper_at(found_.d[i], 0.0, dt, gain_, aim_, hold_, safety_, influence_);
