@@ -321,6 +321,19 @@ def test_bad_collision_input_exits_2_before_the_run(tmp_path, case):
     assert "Traceback" not in res.stderr
 
 
+def test_a_collision_gain_that_is_not_a_positive_number_is_a_clear_error(robots):
+    """At construction and when set later (the kernel's rows are then made anew with it)."""
+    scene = wbik.CollisionScene(robots("panda"), [wbik.Obstacle(
+        "ball", "sphere", pin.SE3(np.eye(3), np.array([0.4, 0.0, 0.5])), radius=0.1)])
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(wbik.WbikError, match="collision gain must be > 0"):
+            wbik.CollisionAvoidance(scene, gain=bad)
+    avoidance = wbik.CollisionAvoidance(scene, gain=2.0)
+    with pytest.raises(wbik.WbikError, match="collision gain must be > 0"):
+        avoidance.gain = -0.5
+    assert avoidance.gain == 2.0
+
+
 def test_classical_solver_refuses_collision_rows(tmp_path):
     res = wbik_check(tmp_path, "robot: panda\ntasks: [{type: posture}]\n"
                                "solver: {type: classical}\ncollisions: {self: true}\n")
