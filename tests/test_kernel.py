@@ -491,7 +491,9 @@ def test_a_tick_that_guesses_its_active_bounds_takes_daqps_steps(monkeypatch, ro
     hold; with contacts, on the QP their equality rows reduce to, its rows all inactive):
     TALOS reaching past its arm's limits on weighted feet, or on hard sole contacts with the
     support polygon, each tick's step equals daqp's (the same stack with the guess off) to
-    round-off; the guess decides many ticks, daqp the others (a bound that comes or goes)."""
+    round-off. A guess that fails is mended (a bound let go or taken): on weighted feet it
+    decides nine in ten ticks that hold a bound, on contacts (whose reduced rows it cannot
+    hold) some."""
     robot = robots("talos")
     monkeypatch.setenv("WBIK_KERNEL", "1")
     soles = ("left_sole_link", "right_sole_link")
@@ -525,7 +527,7 @@ def test_a_tick_that_guesses_its_active_bounds_takes_daqps_steps(monkeypatch, ro
         conf.integrate(dq)
     guessed = solvers[True].stack._kernel.guessed
     assert solvers[False].stack._kernel.guessed == 0
-    assert (10 if contacts else 30) <= guessed < held
+    assert guessed >= (10 if contacts else 0.9 * held)
     assert worst <= 1e-12
 
 
@@ -534,10 +536,11 @@ def test_a_tick_that_guesses_its_active_bounds_takes_daqps_steps(monkeypatch, ro
 def test_a_collision_tick_started_from_the_last_active_rows_takes_daqps_steps(monkeypatch,
                                                                            robots,
                                                                            hierarchical):
-    """daqp starts from the rows (by pair) and bounds the last step held (each level's own,
-    in a hierarchy): the panda pushing its hand into a wall, each tick's step (after the
-    step check) equals a cold daqp's (the same stack, warm start off) to round-off, in far
-    fewer daqp iterations."""
+    """The rows (by pair) and bounds the last step held are tried first (the weighted tick:
+    kept where the KKT conditions hold), else start daqp (each level's own, in a hierarchy):
+    the panda pushing its hand into a wall, each tick's step (after the step check) equals a
+    cold daqp's (the same stack, guess and warm start off) to round-off, in far fewer daqp
+    iterations; the guess decides most weighted ticks, rows held among them."""
     robot = robots("panda")
     monkeypatch.setenv("WBIK_KERNEL", "1")
     wall = wbik.Obstacle("wall", "box", pin.SE3(np.eye(3), np.array([0.52, 0.0, 0.55])),
@@ -578,6 +581,8 @@ def test_a_collision_tick_started_from_the_last_active_rows_takes_daqps_steps(mo
     # above: 4e-11 seen)
     assert worst <= (1e-10 if hierarchical else 1e-12)
     assert iterations[True] < (0.75 if hierarchical else 0.5) * iterations[False], iterations
+    if not hierarchical:
+        assert solvers[True].stack._kernel.guessed >= 200
 
 
 @needs_kernel

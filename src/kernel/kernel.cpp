@@ -161,60 +161,165 @@ bool bind_daqp(const std::string &path) {
   return true;
 }
 
-// A box QP's minimiser guessed from the bounds active at the last step (`active`: -1 at the
-// lower bound, 1 at the upper, 0 free, one per coordinate; some nonzero): those coordinates at
-// their bounds, the others from the Cholesky factor of their block of H (row-major n x n). Kept
-// only when it meets the KKT conditions (every free coordinate inside its bounds, every bound
-// coordinate's gradient pushing it outwards) with the k rows lower <= rows x <= upper (row-
-// major k x n) all holding, none of them active: then it is the optimum of this strictly convex
-// QP, the one daqp returns (to its round-off). Ticks move little, so the active bounds rarely
-// change: one factorisation instead of daqp's iterations, one per bound it activates. (With no
-// bound active, daqp's first step is this very factorisation: left to it.)
-struct BoxGuess {
+// A QP's minimiser guessed from the constraints active at the last step: the bounds
+// (`active`: -1 at the lower bound, 1 at the upper, 0 free, one per coordinate) and, when
+// given, the rows (`row_active`: 3 at the lower bound, 1 at the upper, 0 inactive, one per row
+// of the k rows lower <= rows x <= upper, row-major k x n); some active. The bound coordinates
+// at their bounds, the active rows held as equalities: the free coordinates from the Cholesky
+// factor of their block of H (row-major n x n) and, with rows, of the rows' Schur complement
+// A H^-1 A^T (their multipliers). Kept only when it meets the KKT conditions (every free
+// coordinate inside its bounds, every inactive row holding, every active bound's and row's
+// multiplier of the sign that holds it there): then it is the optimum of this strictly convex
+// QP, the one daqp returns (to its round-off). When a condition fails, the guess is mended
+// and tried again, up to MENDS times: the worst wrong-signed row or bound let go, else the
+// coordinate furthest outside its bounds put at that bound, else (with row_active) the row
+// furthest from holding held. Ticks move little, so the active set changes by a constraint
+// or two: a few factorisations instead of daqp's iterations, one per constraint it
+// activates. (With nothing active, daqp's first step is this very factorisation: left to it.)
+// row_lam (with row_active): the rows' multipliers as daqp gives them (> 0 at the upper
+// bound, < 0 at the lower, 0 inactive), written when the guess holds.
+struct ActiveSetGuess {
   bool solve(const double *Hp, const double *g, const double *lb, const double *ub,
              const int *active, Eigen::Index n, const double *rows, const double *lower,
-             const double *upper, Eigen::Index k, double *xp) {
-    if (std::all_of(active, active + n, [](int a) { return a == 0; })) return false;
-    const Eigen::Map<const RowMatrix> H(Hp, n, n);
-    free_.clear();
-    for (Eigen::Index i = 0; i < n; ++i) {
-      if (active[i] == 0) free_.push_back(i);
-      xp[i] = active[i] < 0 ? lb[i] : active[i] > 0 ? ub[i] : 0.0;
-      if (!std::isfinite(xp[i])) return false;
-    }
-    const Eigen::Index nf = Eigen::Index(free_.size());
-    const Eigen::Map<Eigen::VectorXd> x(xp, n);
-    if (nf) {
-      H_free_ = H(free_, free_);
-      rhs_.resize(nf);
-      for (Eigen::Index a = 0; a < nf; ++a) rhs_[a] = -(g[free_[a]] + H.row(free_[a]).dot(x));
-      llt_.compute(H_free_);
-      if (llt_.info() != Eigen::Success) return false;
-      llt_.solveInPlace(rhs_);
-      for (Eigen::Index a = 0; a < nf; ++a) {
-        const double v = rhs_[a];
-        if (!(v >= lb[free_[a]] && v <= ub[free_[a]])) return false;
-        xp[free_[a]] = v;
+             const double *upper, Eigen::Index k, double *xp, const int *row_active = nullptr,
+             double *row_lam = nullptr) {
+    bound_.assign(active, active + n);
+    held_.assign(size_t(k), 0);
+    factored_.clear();  // (a new H)
+    if (row_active != nullptr) std::copy_n(row_active, k, held_.begin());
+    if (std::all_of(held_.begin(), held_.end(), [](int a) { return a == 0; }) &&
+        std::all_of(active, active + n, [](int a) { return a == 0; }))
+      return false;
+    for (int attempt = 0; attempt <= MENDS; ++attempt) {
+      const int verdict = attempt_at(Hp, g, lb, ub, n, rows, lower, upper, k, xp,
+                                     row_active != nullptr);
+      if (verdict < 0) return false;
+      if (verdict == 0) {
+        if (row_lam != nullptr) {
+          std::fill(row_lam, row_lam + k, 0.0);
+          for (size_t c = 0; c < rows_.size(); ++c) row_lam[rows_[c]] = -nu_[Eigen::Index(c)];
+        }
+        return true;
       }
     }
-    for (Eigen::Index i = 0; i < n; ++i) {
-      if (active[i] == 0) continue;
-      const double gradient = H.row(i).dot(x) + g[i];
-      if (!(active[i] < 0 ? gradient >= 0.0 : gradient <= 0.0)) return false;
-    }
-    if (k) {
-      const Eigen::VectorXd r = Eigen::Map<const RowMatrix>(rows, k, n) * x;
-      for (Eigen::Index j = 0; j < k; ++j)
-        if (!(r[j] >= lower[j] && r[j] <= upper[j])) return false;
-    }
-    return true;
+    return false;
   }
 
  private:
-  std::vector<Eigen::Index> free_;
-  Eigen::MatrixXd H_free_;
-  Eigen::VectorXd rhs_;
-  Eigen::LLT<Eigen::MatrixXd> llt_;
+  // The minimiser with the bounds bound_ and the rows held_ active, into xp: 0 when it meets
+  // the KKT conditions, 1 when it does not (bound_ or held_ mended for the next attempt), -1
+  // when it cannot be computed (a factorisation fails, a held row has no bound, ...).
+  int attempt_at(const double *Hp, const double *g, const double *lb, const double *ub,
+                 Eigen::Index n, const double *rows, const double *lower, const double *upper,
+                 Eigen::Index k, double *xp, bool mend_rows) {
+    const Eigen::Map<const RowMatrix> H(Hp, n, n);
+    const Eigen::Map<const RowMatrix> A(rows, k, n);
+    free_.clear();
+    rows_.clear();
+    for (Eigen::Index i = 0; i < n; ++i) {
+      if (bound_[i] == 0) free_.push_back(i);
+      xp[i] = bound_[i] < 0 ? lb[i] : bound_[i] > 0 ? ub[i] : 0.0;
+      if (!std::isfinite(xp[i])) return -1;
+    }
+    for (Eigen::Index j = 0; j < k; ++j)
+      if (held_[j] != 0) rows_.push_back(j);
+    const Eigen::Index nf = Eigen::Index(free_.size()), nh = Eigen::Index(rows_.size());
+    if (nh > nf) return -1;
+    const Eigen::Map<Eigen::VectorXd> x(xp, n);
+    nu_.setZero(nh);
+    if (nf) {
+      if (free_ != factored_) {  // (mending the rows alone keeps H's free block)
+        llt_.compute(H(free_, free_));
+        if (llt_.info() != Eigen::Success) return -1;
+        factored_ = free_;
+      }
+      rhs_.resize(nf);
+      for (Eigen::Index a = 0; a < nf; ++a) rhs_[a] = -(g[free_[a]] + H.row(free_[a]).dot(x));
+      llt_.solveInPlace(rhs_);  // the free coordinates' minimiser, the rows aside
+      if (nh) {  // x_f += H_ff^-1 A_f^T nu, A_f x_f = b - A_fixed x_fixed
+        Y_ = A(rows_, free_).transpose();
+        llt_.matrixL().solveInPlace(Y_);  // L^-1 A_f^T
+        schur_.compute(Y_.transpose() * Y_);
+        if (schur_.info() != Eigen::Success) return -1;
+        const auto d = schur_.matrixLLT().diagonal().cwiseAbs();
+        if (!(d.minCoeff() > ROW_CONDITION * d.maxCoeff())) return -1;
+        for (Eigen::Index c = 0; c < nh; ++c) {
+          const Eigen::Index j = rows_[c];
+          const double bound = held_[j] == 3 ? lower[j] : upper[j];
+          if (!(std::abs(bound) < NO_BOUND)) return -1;
+          double at = 0.0;
+          for (Eigen::Index a = 0; a < nf; ++a) at += A(j, free_[a]) * rhs_[a];
+          nu_[c] = bound - A.row(j).dot(x) - at;  // (x: zero on the free coordinates)
+        }
+        schur_.solveInPlace(nu_);
+        Eigen::VectorXd step = Y_ * nu_;
+        llt_.matrixU().solveInPlace(step);
+        rhs_ += step;
+      }
+      for (Eigen::Index a = 0; a < nf; ++a) xp[free_[a]] = rhs_[a];
+    }
+    if (!x.allFinite()) return -1;
+    // the dual conditions: a held row's multiplier, a bound's gradient pushing outwards
+    // (a lower bound pushes up: nu >= 0, gradient >= 0)
+    double worst = 0.0;
+    Eigen::Index let_go_row = -1, let_go_bound = -1;
+    for (Eigen::Index c = 0; c < nh; ++c) {
+      const double wrong = held_[rows_[c]] == 3 ? -nu_[c] : nu_[c];
+      if (!(wrong <= 0.0) && !(wrong <= worst)) worst = wrong, let_go_row = c;
+    }
+    for (Eigen::Index i = 0; i < n; ++i) {
+      if (bound_[i] == 0) continue;
+      double gradient = H.row(i).dot(x) + g[i];
+      for (Eigen::Index c = 0; c < nh; ++c) gradient -= A(rows_[c], i) * nu_[c];
+      const double wrong = bound_[i] < 0 ? -gradient : gradient;
+      if (!(wrong <= 0.0) && !(wrong <= worst)) worst = wrong, let_go_bound = i, let_go_row = -1;
+    }
+    if (let_go_bound >= 0) {
+      bound_[let_go_bound] = 0;
+      return 1;
+    }
+    if (let_go_row >= 0) {
+      held_[rows_[let_go_row]] = 0;
+      return 1;
+    }
+    // the primal conditions: free coordinates inside their bounds, the other rows holding
+    Eigen::Index fix = -1, hold = -1;
+    worst = 0.0;
+    for (Eigen::Index a = 0; a < nf; ++a) {
+      const Eigen::Index i = free_[a];
+      const double out = std::max(lb[i] - x[i], x[i] - ub[i]);
+      if (!(out <= 0.0) && !(out <= worst)) worst = out, fix = i;
+    }
+    if (k) {
+      r_.noalias() = A * x;
+      for (Eigen::Index j = 0; j < k; ++j) {
+        if (held_[j] != 0) continue;
+        const double out = std::max(lower[j] - r_[j], r_[j] - upper[j]);
+        if (!(out <= 0.0) && !(out <= worst)) worst = out, hold = j, fix = -1;
+      }
+    }
+    if (fix >= 0) {
+      bound_[fix] = x[fix] < lb[fix] ? -1 : 1;
+      return 1;
+    }
+    if (hold >= 0) {
+      if (!mend_rows) return -1;
+      held_[hold] = r_[hold] < lower[hold] ? 3 : 1;
+      return 1;
+    }
+    return 0;
+  }
+
+  // the guess is mended this many times at most before daqp takes the tick
+  static constexpr int MENDS = 8;
+  // the held rows' Schur complement is refused below this conditioning (its Cholesky
+  // diagonal's smallest over largest): nearly dependent rows are left to daqp
+  static constexpr double ROW_CONDITION = 1e-6;
+  std::vector<int> bound_, held_;  // the attempt's active bounds and rows
+  std::vector<Eigen::Index> free_, rows_, factored_;  // its free coordinates, held rows; llt_'s
+  Eigen::MatrixXd Y_;
+  Eigen::VectorXd rhs_, nu_, r_;
+  Eigen::LLT<Eigen::MatrixXd> llt_, schur_;
 };
 
 // daqp's solve with fixed settings (daqp's defaults but primal_tol and eps_prox), called as
@@ -267,14 +372,14 @@ class Daqp {
   // reduced's work on raw arrays (row-major C: mc x n, E: m x n): daqp's exitflag on the
   // reduced QP (> 0: x written), or NOT_REDUCED.
   //
-  // active, guess: the bounds active at the last step (per coordinate) and a BoxGuess, which
+  // active, guess: the bounds active at the last step (per coordinate) and a ActiveSetGuess, which
   // first tries them on the reduced QP (its rows all inactive; `guessed` says whether it held).
   // warm: solve_rows' (its n bounds, then the mc rows of C), daqp's start on the reduced QP.
   int reduce(const double *H, const double *g, const double *lbv, const double *ubv,
              const double *C, Eigen::Index mc, const double *lv, const double *uv,
              const double *E, Eigen::Index m, const double *f, Eigen::Index n,
              double rank_tolerance, double *x, const int *active = nullptr,
-             BoxGuess *guess = nullptr, bool *guessed = nullptr, const int *warm = nullptr) {
+             ActiveSetGuess *guess = nullptr, bool *guessed = nullptr, const int *warm = nullptr) {
     Eigen::Map<const RowMatrix> Hm(H, n, n), Em(E, m, n), Cm(C, mc, n);
     S_.clear();
     F_.clear();
@@ -399,7 +504,7 @@ class Daqp {
   int solve_rows(const double *H, const double *g, const double *lb, const double *ub,
                  const double *rows, const double *lower, const double *upper, size_t n,
                  size_t m, size_t mi, double rank_tolerance, double *x,
-                 const int *active = nullptr, BoxGuess *guess = nullptr,
+                 const int *active = nullptr, ActiveSetGuess *guess = nullptr,
                  bool *guessed = nullptr, const int *warm = nullptr) {
     int flag = NOT_REDUCED;
     if (m > mi)
@@ -1005,10 +1110,11 @@ class StackKernel : public TaskRows {
 
   // daqp on the built QP and the rows (Daqp.solve_rows); the step clipped into dq.
   //
-  // The last step's active set starts daqp when the guess does not decide the tick (see
-  // Daqp.solve_rows' warm): its bounds, and its active rows by key (the rows of one
-  // collision pair, one polygon edge keep theirs from tick to tick; key null: rows
-  // unknown).
+  // The last step's active set is tried first (ActiveSetGuess) when there are no equality rows:
+  // its bounds, and its active rows by key (the rows of one collision pair, one polygon edge
+  // keep theirs from tick to tick; key null: rows unknown, tried only without rows). When
+  // the guess does not decide the tick, that active set starts daqp (see Daqp.solve_rows'
+  // warm).
   int solve_built(Daqp &daqp, const double *rows, const double *lower, const double *upper,
                   size_t m, size_t mi, double rank_tolerance, double *dq,
                   const int64_t *key = nullptr) {
@@ -1016,33 +1122,47 @@ class StackKernel : public TaskRows {
     x_.resize(n);
     const bool known = guess_ && active_.size() == n;  // the last step's active bounds
     bool guessed = false;
-    int flag;
-    if (m == 0 && known &&
-        box_.solve(H_buf_.data(), g_buf_.data(), lb_buf_.data(), ub_buf_.data(), active_.data(),
-                   nv_, nullptr, nullptr, nullptr, 0, x_.data())) {
-      guessed = true;
-      flag = 1;
-    } else {  // (with equality rows, the guess is tried on the QP they reduce to)
+    int flag = 0;
+    const double *row_lam = nullptr;  // the rows' multipliers, when a guess held
+    if (known && (m == 0 || (m == mi && key != nullptr))) {
+      // no equality rows: the last step's active set (its rows by key) tried first
+      const int *held = m ? held_rows(m, key) : nullptr;
+      row_lam_.resize(m);
+      if (box_.solve(H_buf_.data(), g_buf_.data(), lb_buf_.data(), ub_buf_.data(),
+                     active_.data(), nv_, rows, lower, upper, Eigen::Index(m), x_.data(), held,
+                     row_lam_.data())) {
+        guessed = true;
+        flag = 1;
+        row_lam = row_lam_.data();
+      }
+    }
+    if (!guessed) {  // (with equality rows, the guess is tried on the QP they reduce to)
       const int *warm =
           known ? warm_start(lb_buf_.data(), ub_buf_.data(), m, lower, upper, key) : nullptr;
       flag = daqp.solve_rows(H_buf_.data(), g_buf_.data(), lb_buf_.data(), ub_buf_.data(), rows,
                              lower, upper, n, m, mi, rank_tolerance, x_.data(),
                              known ? active_.data() : nullptr, known ? &box_ : nullptr,
                              &guessed, warm);
+      row_lam = guessed ? nullptr : daqp.rows_lam();
     }
     if (flag <= 0) return flag;
     if (!clip_into(x_.data(), lb_buf_.data(), ub_buf_.data(), dq, n)) return 0;
     guessed_ += guessed;
-    remember(daqp, dq, lb_buf_.data(), ub_buf_.data(), guessed ? 0 : mi, key);
+    remember_active(dq, lb_buf_.data(), ub_buf_.data());
+    remember_rows(row_lam, mi, key);
     return flag;
   }
 
-  // The step dq's active set under the box [lb, ub] and the last solve's mi inequality rows:
-  // the next tick's guess and warm start.
-  void remember(const Daqp &daqp, const double *dq, const double *lb, const double *ub,
-                size_t mi, const int64_t *key) {
-    remember_active(dq, lb, ub);
-    remember_rows(daqp, mi, key);
+  // The rows among this tick's m (by key) that the last step held at a bound, as ActiveSetGuess
+  // takes them (3 at the lower bound, 1 at the upper, 0 not held), each where it has one.
+  const int *held_rows(size_t m, const int64_t *key) {
+    held_.assign(m, 0);
+    for (size_t j = 0; j < m; ++j) {
+      const auto at = std::lower_bound(active_rows_.begin(), active_rows_.end(),
+                                        std::make_pair(key[j], 0));
+      if (at != active_rows_.end() && at->first == key[j]) held_[j] = at->second;
+    }
+    return held_.data();
   }
 
   // daqp's starting senses (Daqp.solve_rows' warm) under the box [lb, ub] for this tick's
@@ -1067,17 +1187,25 @@ class StackKernel : public TaskRows {
   // a bound that is no bound (NO_BOUND) is never in a working set
   static int sense_at(double bound, int sense) { return std::abs(bound) < NO_BOUND ? sense : 0; }
 
-  // The inequality rows (by key) the last solve holds at a bound: the next tick's warm start.
-  void remember_rows(const Daqp &daqp, size_t mi, const int64_t *key) {
+  // The step dq's active set under the box [lb, ub] and daqp's last solve's mi inequality
+  // rows: the next tick's guess and warm start.
+  void remember(const Daqp &daqp, const double *dq, const double *lb, const double *ub,
+                size_t mi, const int64_t *key) {
+    remember_active(dq, lb, ub);
+    remember_rows(daqp.rows_lam(), mi, key);
+  }
+
+  // The inequality rows (by key) the last solve holds at a bound, from their multipliers
+  // (lam: daqp's sign convention; null: none held): the next tick's guess and warm start.
+  void remember_rows(const double *lam, size_t mi, const int64_t *key) {
     active_rows_.clear();
-    const double *lam = daqp.rows_lam();
     if (key == nullptr || lam == nullptr) return;
     for (size_t j = 0; j < mi; ++j)
       if (lam[j] != 0.0) active_rows_.emplace_back(key[j], lam[j] > 0.0 ? 1 : 3);
     std::sort(active_rows_.begin(), active_rows_.end());
   }
 
-  // Which bounds the step dq (clipped into the box) holds: the next tick's guess (BoxGuess).
+  // Which bounds the step dq (clipped into the box) holds: the next tick's guess (ActiveSetGuess).
   void remember_active(const double *dq, const double *lb, const double *ub) {
     active_.resize(size_t(nv_));
     for (Eigen::Index i = 0; i < nv_; ++i)
@@ -1086,7 +1214,7 @@ class StackKernel : public TaskRows {
   static constexpr double ACTIVE_TOLERANCE = 1e-9;  // a step this near a bound holds it
 
  public:
-  bool guess_ = true;   // BoxGuess tried first (false: daqp solves every tick)
+  bool guess_ = true;   // ActiveSetGuess tried first (false: daqp solves every tick)
   size_t guessed_ = 0;  // ticks the guess solved
   int last_flag_ = 0;   // daqp's exitflag of the last step (stack_step)
   double fraction_ = 1.0;  // step_collisions' step fraction
@@ -1124,7 +1252,9 @@ class StackKernel : public TaskRows {
   std::vector<int> active_;  // the last step's active bounds (-1 lower, 1 upper, 0 free)
   std::vector<std::pair<int64_t, int>> active_rows_;  // ... and rows: (key, sense), sorted
   std::vector<int> warm_;                              // daqp's starting senses (scratch)
-  BoxGuess box_;
+  std::vector<int> held_;          // the guess's held rows (scratch)
+  std::vector<double> row_lam_;    // ... and their multipliers
+  ActiveSetGuess box_;
   // bind_rows': the rows the kernel writes, their buffers, the step-end check
   std::vector<BoundContact> bound_;
   std::vector<BoundPolygon> bound_polygons_;
