@@ -568,12 +568,18 @@ def test_a_collision_tick_started_from_the_last_active_rows_takes_daqps_steps(mo
     for t in tasks:
         t.set_target_from_configuration(conf)
     hand.set_target(pin.SE3(hand.target.rotation, hand.target.translation + [0.25, 0, 0]))
-    worst, active = 0.0, 0
+    worst, active, guessed_with_rows = 0.0, 0, 0
+    def guessed():  # (the weighted tick's guesses; a hierarchy's levels guess none)
+        return 0 if hierarchical else solvers[True].stack._kernel.guessed
+
     for _ in range(300):
+        before = guessed()
         dq, reference = (solvers[warm].solve(conf, 0.005) for warm in (True, False))
         assert solvers[True].report.ok and solvers[False].report.ok
         worst = max(worst, np.max(np.abs(dq - reference)))
-        active += solvers[True].stack.constraints[-1].active_rows(dq) > 0
+        rows_held = solvers[True].stack.constraints[-1].active_rows(dq) > 0
+        active += rows_held
+        guessed_with_rows += rows_held and guessed() > before
         conf.integrate(dq)
     iterations = {warm: daqp[warm].iterations for warm in (True, False)}
     assert active >= 100  # (the premise: the hand holds rows against the wall)
@@ -581,8 +587,8 @@ def test_a_collision_tick_started_from_the_last_active_rows_takes_daqps_steps(mo
     # above: 4e-11 seen)
     assert worst <= (1e-10 if hierarchical else 1e-12)
     assert iterations[True] < (0.75 if hierarchical else 0.5) * iterations[False], iterations
-    if not hierarchical:
-        assert solvers[True].stack._kernel.guessed >= 200
+    if not hierarchical:  # (the guess holding rows: their Schur complement)
+        assert guessed_with_rows >= 100, guessed_with_rows
 
 
 @needs_kernel

@@ -166,16 +166,17 @@ bool bind_daqp(const std::string &path) {
 // given, the rows (`row_active`: 3 at the lower bound, 1 at the upper, 0 inactive, one per row
 // of the k rows lower <= rows x <= upper, row-major k x n); some active. The bound coordinates
 // at their bounds, the active rows held as equalities: the free coordinates from the Cholesky
-// factor of their block of H (row-major n x n) and, with rows, of the rows' Schur complement
-// A H^-1 A^T (their multipliers). Kept only when it meets the KKT conditions (every free
-// coordinate inside its bounds, every inactive row holding, every active bound's and row's
-// multiplier of the sign that holds it there): then it is the optimum of this strictly convex
-// QP, the one daqp returns (to its round-off). When a condition fails, the guess is mended
-// and tried again, up to MENDS times: the worst wrong-signed row or bound let go, else the
-// coordinate furthest outside its bounds put at that bound, else (with row_active) the row
-// furthest from holding held. Ticks move little, so the active set changes by a constraint
-// or two: a few factorisations instead of daqp's iterations, one per constraint it
-// activates. (With nothing active, daqp's first step is this very factorisation: left to it.)
+// factor of their block of H (row-major n x n) and, with rows, the rows' multipliers from
+// that of their Schur complement A_f H_ff^-1 A_f^T. Kept only when it meets the KKT
+// conditions (every free coordinate inside its bounds, every other row holding, every
+// active bound's and row's multiplier of the sign that holds it there): then it is the
+// optimum of this strictly convex QP, the one daqp returns (to its round-off). When a
+// condition fails, the guess is mended and tried again, up to MENDS times: the worst
+// wrong-signed bound or row let go; else the worst violation taken, a coordinate outside its
+// bounds put at that bound or (with row_active) a row that does not hold held. Ticks move
+// little, so the active set changes by a constraint or two: a factorisation or a few instead
+// of daqp's iterations, one per constraint it activates. (With nothing active, daqp's first
+// step is this very factorisation: left to it.)
 // row_lam (with row_active): the rows' multipliers as daqp gives them (> 0 at the upper
 // bound, < 0 at the lower, 0 inactive), written when the guess holds.
 struct ActiveSetGuess {
@@ -208,7 +209,8 @@ struct ActiveSetGuess {
  private:
   // The minimiser with the bounds bound_ and the rows held_ active, into xp: 0 when it meets
   // the KKT conditions, 1 when it does not (bound_ or held_ mended for the next attempt), -1
-  // when it cannot be computed (a factorisation fails, a held row has no bound, ...).
+  // when the guess gives up (a factorisation fails, nearly dependent or unbounded held rows,
+  // a row to hold without row_active, a NaN).
   int attempt_at(const double *Hp, const double *g, const double *lb, const double *ub,
                  Eigen::Index n, const double *rows, const double *lower, const double *upper,
                  Eigen::Index k, double *xp, bool mend_rows) {
@@ -252,9 +254,9 @@ struct ActiveSetGuess {
           nu_[c] = bound - A.row(j).dot(x) - at;  // (x: zero on the free coordinates)
         }
         schur_.solveInPlace(nu_);
-        Eigen::VectorXd step = Y_ * nu_;
-        llt_.matrixU().solveInPlace(step);
-        rhs_ += step;
+        step_.noalias() = Y_ * nu_;
+        llt_.matrixU().solveInPlace(step_);
+        rhs_ += step_;
       }
       for (Eigen::Index a = 0; a < nf; ++a) xp[free_[a]] = rhs_[a];
     }
@@ -287,15 +289,18 @@ struct ActiveSetGuess {
     worst = 0.0;
     for (Eigen::Index a = 0; a < nf; ++a) {
       const Eigen::Index i = free_[a];
-      const double out = std::max(lb[i] - x[i], x[i] - ub[i]);
-      if (!(out <= 0.0) && !(out <= worst)) worst = out, fix = i;
+      if (x[i] >= lb[i] && x[i] <= ub[i]) continue;
+      const double out = x[i] < lb[i] ? lb[i] - x[i] : x[i] - ub[i];
+      if (!(out > 0.0)) return -1;  // (a NaN bound)
+      if (out > worst) worst = out, fix = i;
     }
     if (k) {
       r_.noalias() = A * x;
       for (Eigen::Index j = 0; j < k; ++j) {
-        if (held_[j] != 0) continue;
-        const double out = std::max(lower[j] - r_[j], r_[j] - upper[j]);
-        if (!(out <= 0.0) && !(out <= worst)) worst = out, hold = j, fix = -1;
+        if (held_[j] != 0 || (r_[j] >= lower[j] && r_[j] <= upper[j])) continue;
+        const double out = r_[j] < lower[j] ? lower[j] - r_[j] : r_[j] - upper[j];
+        if (!(out > 0.0)) return -1;  // (a NaN bound)
+        if (out > worst) worst = out, hold = j, fix = -1;
       }
     }
     if (fix >= 0) {
@@ -318,7 +323,7 @@ struct ActiveSetGuess {
   std::vector<int> bound_, held_;  // the attempt's active bounds and rows
   std::vector<Eigen::Index> free_, rows_, factored_;  // its free coordinates, held rows; llt_'s
   Eigen::MatrixXd Y_;
-  Eigen::VectorXd rhs_, nu_, r_;
+  Eigen::VectorXd rhs_, nu_, r_, step_;
   Eigen::LLT<Eigen::MatrixXd> llt_, schur_;
 };
 
@@ -372,8 +377,9 @@ class Daqp {
   // reduced's work on raw arrays (row-major C: mc x n, E: m x n): daqp's exitflag on the
   // reduced QP (> 0: x written), or NOT_REDUCED.
   //
-  // active, guess: the bounds active at the last step (per coordinate) and a ActiveSetGuess, which
-  // first tries them on the reduced QP (its rows all inactive; `guessed` says whether it held).
+  // active, guess: the bounds active at the last step (per coordinate) and an ActiveSetGuess,
+  // which first tries them on the reduced QP (its rows all inactive; `guessed` says whether it
+  // held).
   // warm: solve_rows' (its n bounds, then the mc rows of C), daqp's start on the reduced QP.
   int reduce(const double *H, const double *g, const double *lbv, const double *ubv,
              const double *C, Eigen::Index mc, const double *lv, const double *uv,
@@ -1126,11 +1132,11 @@ class StackKernel : public TaskRows {
     const double *row_lam = nullptr;  // the rows' multipliers, when a guess held
     if (known && (m == 0 || (m == mi && key != nullptr))) {
       // no equality rows: the last step's active set (its rows by key) tried first
-      const int *held = m ? held_rows(m, key) : nullptr;
+      const int *held = m ? held_rows(m, lower, upper, key) : nullptr;
       row_lam_.resize(m);
-      if (box_.solve(H_buf_.data(), g_buf_.data(), lb_buf_.data(), ub_buf_.data(),
-                     active_.data(), nv_, rows, lower, upper, Eigen::Index(m), x_.data(), held,
-                     row_lam_.data())) {
+      if (set_guess_.solve(H_buf_.data(), g_buf_.data(), lb_buf_.data(), ub_buf_.data(),
+                           active_.data(), nv_, rows, lower, upper, Eigen::Index(m), x_.data(),
+                           held, row_lam_.data())) {
         guessed = true;
         flag = 1;
         row_lam = row_lam_.data();
@@ -1141,7 +1147,7 @@ class StackKernel : public TaskRows {
           known ? warm_start(lb_buf_.data(), ub_buf_.data(), m, lower, upper, key) : nullptr;
       flag = daqp.solve_rows(H_buf_.data(), g_buf_.data(), lb_buf_.data(), ub_buf_.data(), rows,
                              lower, upper, n, m, mi, rank_tolerance, x_.data(),
-                             known ? active_.data() : nullptr, known ? &box_ : nullptr,
+                             known ? active_.data() : nullptr, known ? &set_guess_ : nullptr,
                              &guessed, warm);
       row_lam = guessed ? nullptr : daqp.rows_lam();
     }
@@ -1153,16 +1159,18 @@ class StackKernel : public TaskRows {
     return flag;
   }
 
-  // The rows among this tick's m (by key) that the last step held at a bound, as ActiveSetGuess
-  // takes them (3 at the lower bound, 1 at the upper, 0 not held), each where it has one.
-  const int *held_rows(size_t m, const int64_t *key) {
-    held_.assign(m, 0);
+  // The rows among this tick's m (bounds lower, upper; by key) that the last step held at a
+  // bound, as ActiveSetGuess takes them (3 at the lower bound, 1 at the upper, 0 not held),
+  // each where it has that bound.
+  const int *held_rows(size_t m, const double *lower, const double *upper, const int64_t *key) {
+    held_rows_.assign(m, 0);
     for (size_t j = 0; j < m; ++j) {
       const auto at = std::lower_bound(active_rows_.begin(), active_rows_.end(),
                                         std::make_pair(key[j], 0));
-      if (at != active_rows_.end() && at->first == key[j]) held_[j] = at->second;
+      if (at != active_rows_.end() && at->first == key[j])
+        held_rows_[j] = sense_at(at->second == 3 ? lower[j] : upper[j], at->second);
     }
-    return held_.data();
+    return held_rows_.data();
   }
 
   // daqp's starting senses (Daqp.solve_rows' warm) under the box [lb, ub] for this tick's
@@ -1252,9 +1260,9 @@ class StackKernel : public TaskRows {
   std::vector<int> active_;  // the last step's active bounds (-1 lower, 1 upper, 0 free)
   std::vector<std::pair<int64_t, int>> active_rows_;  // ... and rows: (key, sense), sorted
   std::vector<int> warm_;                              // daqp's starting senses (scratch)
-  std::vector<int> held_;          // the guess's held rows (scratch)
-  std::vector<double> row_lam_;    // ... and their multipliers
-  ActiveSetGuess box_;
+  std::vector<int> held_rows_;   // the guess's held rows (scratch) ...
+  std::vector<double> row_lam_;  // ... and their multipliers
+  ActiveSetGuess set_guess_;  // the last step's active set, tried first
   // bind_rows': the rows the kernel writes, their buffers, the step-end check
   std::vector<BoundContact> bound_;
   std::vector<BoundPolygon> bound_polygons_;
