@@ -491,9 +491,7 @@ def test_a_tick_that_guesses_its_active_bounds_takes_daqps_steps(monkeypatch, ro
     hold; with contacts, on the QP their equality rows reduce to, its rows all inactive):
     TALOS reaching past its arm's limits on weighted feet, or on hard sole contacts with the
     support polygon, each tick's step equals daqp's (the same stack with the guess off) to
-    round-off. A guess that fails is mended (a bound let go or taken): on weighted feet it
-    decides nine in ten ticks that hold a bound, on contacts (whose reduced rows it cannot
-    hold) some."""
+    round-off; the guess decides many ticks, daqp the others (a bound that comes or goes)."""
     robot = robots("talos")
     monkeypatch.setenv("WBIK_KERNEL", "1")
     soles = ("left_sole_link", "right_sole_link")
@@ -527,7 +525,7 @@ def test_a_tick_that_guesses_its_active_bounds_takes_daqps_steps(monkeypatch, ro
         conf.integrate(dq)
     guessed = solvers[True].stack._kernel.guessed
     assert solvers[False].stack._kernel.guessed == 0
-    assert guessed >= (10 if contacts else 0.9 * held)
+    assert (10 if contacts else 30) <= guessed < held
     assert worst <= 1e-12
 
 

@@ -170,13 +170,15 @@ bool bind_daqp(const std::string &path) {
 // that of their Schur complement A_f H_ff^-1 A_f^T. Kept only when it meets the KKT
 // conditions (every free coordinate inside its bounds, every other row holding, every
 // active bound's and row's multiplier of the sign that holds it there): then it is the
-// optimum of this strictly convex QP, the one daqp returns (to its round-off). When a
-// condition fails, the guess is mended and tried again, up to MENDS times: the worst
-// wrong-signed bound or row let go; else the worst violation taken, a coordinate outside its
-// bounds put at that bound or (with row_active) a row that does not hold held. Ticks move
+// optimum of this strictly convex QP, the one daqp returns (to its round-off). Ticks move
 // little, so the active set changes by a constraint or two: a factorisation or a few instead
-// of daqp's iterations, one per constraint it activates. (With nothing active, daqp's first
-// step is this very factorisation: left to it.)
+// of daqp's iterations, one per constraint it activates. With rows (row_active given), a
+// guess that fails is mended and tried again, up to MENDS times: the worst wrong-signed bound
+// or row let go; else the worst violation taken, a coordinate outside its bounds put at that
+// bound or a row that does not hold held. Without rows it is tried once: there daqp's warm
+// start costs less than the factorisations mending takes (tried: mending made TALOS's
+// box-only tick 1.3x slower, and its collision tick's QP 0.6 of what it was). (With nothing
+// active, daqp's first step is this very factorisation: left to it.)
 // row_lam (with row_active): the rows' multipliers as daqp gives them (> 0 at the upper
 // bound, < 0 at the lower, 0 inactive), written when the guess holds.
 struct ActiveSetGuess {
@@ -191,7 +193,7 @@ struct ActiveSetGuess {
     if (std::all_of(held_.begin(), held_.end(), [](int a) { return a == 0; }) &&
         std::all_of(active, active + n, [](int a) { return a == 0; }))
       return false;
-    for (int attempt = 0; attempt <= MENDS; ++attempt) {
+    for (int attempt = 0; attempt <= (row_active != nullptr ? MENDS : 0); ++attempt) {
       const int verdict = attempt_at(Hp, g, lb, ub, n, rows, lower, upper, k, xp,
                                      row_active != nullptr);
       if (verdict < 0) return false;
