@@ -194,8 +194,7 @@ struct ActiveSetGuess {
         std::all_of(active, active + n, [](int a) { return a == 0; }))
       return false;
     for (int attempt = 0; attempt <= (row_active != nullptr ? MENDS : 0); ++attempt) {
-      const int verdict = attempt_at(Hp, g, lb, ub, n, rows, lower, upper, k, xp,
-                                     row_active != nullptr);
+      const int verdict = attempt_at(Hp, g, lb, ub, n, rows, lower, upper, k, xp);
       if (verdict < 0) return false;
       if (verdict == 0) {
         if (row_lam != nullptr) {
@@ -210,12 +209,12 @@ struct ActiveSetGuess {
 
  private:
   // The minimiser with the bounds bound_ and the rows held_ active, into xp: 0 when it meets
-  // the KKT conditions, 1 when it does not (bound_ or held_ mended for the next attempt), -1
+  // the KKT conditions, 1 when it does not (bound_ or held_ mended for a next attempt), -1
   // when the guess gives up (a factorisation fails, nearly dependent or unbounded held rows,
-  // a row to hold without row_active, a NaN).
+  // a NaN).
   int attempt_at(const double *Hp, const double *g, const double *lb, const double *ub,
                  Eigen::Index n, const double *rows, const double *lower, const double *upper,
-                 Eigen::Index k, double *xp, bool mend_rows) {
+                 Eigen::Index k, double *xp) {
     const Eigen::Map<const RowMatrix> H(Hp, n, n);
     const Eigen::Map<const RowMatrix> A(rows, k, n);
     free_.clear();
@@ -310,7 +309,6 @@ struct ActiveSetGuess {
       return 1;
     }
     if (hold >= 0) {
-      if (!mend_rows) return -1;
       held_[hold] = r_[hold] < lower[hold] ? 3 : 1;
       return 1;
     }
