@@ -1130,9 +1130,10 @@ class StackKernel : public TaskRows {
     bool guessed = false;
     int flag = 0;
     const double *row_lam = nullptr;  // the rows' multipliers, when a guess held
-    if (known && (m == 0 || (m == mi && key != nullptr))) {
-      // no equality rows: the last step's active set (its rows by key) tried first
-      const int *held = m ? held_rows(m, lower, upper, key) : nullptr;
+    // the rows the last step held (by key), for the guess and daqp's warm start
+    const int *held = known && m && key != nullptr ? held_rows(m, lower, upper, key) : nullptr;
+    if (known && (m == 0 || (m == mi && held != nullptr))) {
+      // no equality rows: the last step's active set tried first
       row_lam_.resize(m);
       if (set_guess_.solve(H_buf_.data(), g_buf_.data(), lb_buf_.data(), ub_buf_.data(),
                            active_.data(), nv_, rows, lower, upper, Eigen::Index(m), x_.data(),
@@ -1143,8 +1144,7 @@ class StackKernel : public TaskRows {
       }
     }
     if (!guessed) {  // (with equality rows, the guess is tried on the QP they reduce to)
-      const int *warm =
-          known ? warm_start(lb_buf_.data(), ub_buf_.data(), m, lower, upper, key) : nullptr;
+      const int *warm = known ? warm_start(lb_buf_.data(), ub_buf_.data(), m, held) : nullptr;
       flag = daqp.solve_rows(H_buf_.data(), g_buf_.data(), lb_buf_.data(), ub_buf_.data(), rows,
                              lower, upper, n, m, mi, rank_tolerance, x_.data(),
                              known ? active_.data() : nullptr, known ? &set_guess_ : nullptr,
@@ -1174,22 +1174,14 @@ class StackKernel : public TaskRows {
   }
 
   // daqp's starting senses (Daqp.solve_rows' warm) under the box [lb, ub] for this tick's
-  // m rows (bounds lower, upper) with these keys (or none): the last step's active bounds
-  // and active rows, each where it has a bound.
-  const int *warm_start(const double *lb, const double *ub, size_t m, const double *lower,
-                        const double *upper, const int64_t *key) {
+  // m rows: the last step's active bounds, each where it has a bound, and the rows held
+  // (held_rows; null: none).
+  const int *warm_start(const double *lb, const double *ub, size_t m, const int *held) {
     const size_t n = size_t(nv_);
     warm_.assign(n + m, 0);
     for (size_t i = 0; i < n; ++i)
       warm_[i] = active_[i] < 0 ? sense_at(lb[i], 3) : active_[i] > 0 ? sense_at(ub[i], 1) : 0;
-    if (key != nullptr && !active_rows_.empty()) {
-      for (size_t j = 0; j < m; ++j) {
-        const auto at = std::lower_bound(active_rows_.begin(), active_rows_.end(),
-                                          std::make_pair(key[j], 0));
-        if (at != active_rows_.end() && at->first == key[j])
-          warm_[n + j] = sense_at(at->second == 3 ? lower[j] : upper[j], at->second);
-      }
-    }
+    if (held != nullptr) std::copy_n(held, m, warm_.begin() + n);
     return warm_.data();
   }
   // a bound that is no bound (NO_BOUND) is never in a working set
@@ -1260,8 +1252,8 @@ class StackKernel : public TaskRows {
   std::vector<int> active_;  // the last step's active bounds (-1 lower, 1 upper, 0 free)
   std::vector<std::pair<int64_t, int>> active_rows_;  // ... and rows: (key, sense), sorted
   std::vector<int> warm_;                              // daqp's starting senses (scratch)
-  std::vector<int> held_rows_;   // the guess's held rows (scratch) ...
-  std::vector<double> row_lam_;  // ... and their multipliers
+  std::vector<int> held_rows_;   // the rows the last step held, this tick (scratch) ...
+  std::vector<double> row_lam_;  // ... and the guess's multipliers
   ActiveSetGuess set_guess_;  // the last step's active set, tried first
   // bind_rows': the rows the kernel writes, their buffers, the step-end check
   std::vector<BoundContact> bound_;
@@ -1349,7 +1341,8 @@ class Hierarchy {
       // the level's last active set (n bounds, the rows), the levels' rows beyond: none
       const bool known = level.guess_ && level.active_.size() == size_t(n);
       if (known) {
-        level.warm_start(lb_.data(), ub_.data(), m, lower, upper, key);
+        level.warm_start(lb_.data(), ub_.data(), m,
+                         m && key != nullptr ? level.held_rows(m, lower, upper, key) : nullptr);
         level.warm_.resize(size_t(n) + m + size_t(mk), 0);
       }
       const int *warm = known ? level.warm_.data() : nullptr;
@@ -1964,8 +1957,7 @@ class CollisionNarrow {
       const pinocchio::CollisionPair &ids = geometry_.collisionPairs[pair];
       const pinocchio::SE3 &Ma = gdata_.oMg[ids.first], &Mb = gdata_.oMg[ids.second];
       Placed &last = placed_[pair];
-      if (floor_[pair] >= below &&
-          moved_less(Ma, Mb, last, extent_[ids.first], extent_[ids.second], floor_[pair] - below)) {
+      if (stays_above(pair, below)) {
         ++skipped_;
         continue;
       }
@@ -2096,15 +2088,8 @@ class CollisionNarrow {
     pinocchio::updateGeometryPlacements(model_, *trial_, geometry_, gdata_);
     for (size_t i = 0; i < pairs.size(); ++i) {
       const pinocchio::PairIndex pair(pairs[i]);
-      const pinocchio::CollisionPair &ids = geometry_.collisionPairs[pair];
       // a pair that cannot have moved down to its floor holds without Coal (see operator())
-      if (coherent_ && floor_[pair] >= low[i] &&
-          moved_less(gdata_.oMg[ids.first], gdata_.oMg[ids.second], placed_[pair],
-                     extent_[ids.first], extent_[ids.second], floor_[pair] - low[i])) {
-        end_[i] = INFINITY;
-        continue;
-      }
-      end_[i] = distance(pair);
+      end_[i] = coherent_ && stays_above(pair, low[i]) ? INFINITY : distance(pair);
     }
   }
 
@@ -2184,6 +2169,15 @@ class CollisionNarrow {
   // `room` since `last`: it changes by no more than both geometries moved in the world, nor
   // than either moved in the other's frame (what the distance depends on: less when both
   // ride one moving body). The relative placements only when the first bound does not do.
+  // Whether the pair's distance at the present placements is provably at least `level`:
+  // its floor when last computed, less how far its geometries moved since (moved_less).
+  bool stays_above(pinocchio::PairIndex pair, double level) const {
+    const pinocchio::CollisionPair &ids = geometry_.collisionPairs[pair];
+    return floor_[pair] >= level &&
+           moved_less(gdata_.oMg[ids.first], gdata_.oMg[ids.second], placed_[pair],
+                      extent_[ids.first], extent_[ids.second], floor_[pair] - level);
+  }
+
   static bool moved_less(const pinocchio::SE3 &Ma, const pinocchio::SE3 &Mb, const Placed &last,
                          const Extent &ea, const Extent &eb, double room) {
     if (moved(Ma, last.a, ea) + moved(Mb, last.b, eb) <= room) return true;

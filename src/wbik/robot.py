@@ -510,13 +510,15 @@ def _on_model(model: pin.Model, geometry: pin.GeometryModel | None):
     that cuts a robot down (example-robot-data's talos_legs keeps the legs' joints only)
     filters its visual model but leaves the whole robot's collision model. Its collision
     pairs are not kept (wbik selects its own)."""
-    if geometry is None or all(g.parentJoint < model.njoints and g.parentFrame < model.nframes
-                               for g in geometry.geometryObjects):
+    if geometry is None:
+        return None
+    objects = [g for g in geometry.geometryObjects
+               if g.parentJoint < model.njoints and g.parentFrame < model.nframes]
+    if len(objects) == geometry.ngeoms:
         return geometry
     kept = pin.GeometryModel()
-    for g in geometry.geometryObjects:
-        if g.parentJoint < model.njoints and g.parentFrame < model.nframes:
-            kept.addGeometryObject(g)
+    for g in objects:
+        kept.addGeometryObject(g)
     return kept
 
 
