@@ -206,7 +206,7 @@ class WbikCollisionTick:
             scene._compiled = wbik.kernel.compiled.CollisionNarrow(
                 scene.model, scene.geometry, scene.geometry_data, scene._joint_a.tolist(),
                 scene._joint_b.tolist(), broad=scene._broad, unbounded=scene._unbounded,
-                coherent=False)
+                coherent=False, threads=scene.threads)
         self.hands = [(wbik.FrameTask(robot, h.frame, h.position_weight, h.orientation_weight,
                                       gain=h.gain), h) for h in sc.hands]
         tasks = [t for t, _ in self.hands]

@@ -853,6 +853,84 @@ def test_collision_distances_and_rows_are_the_same_on_both_paths(monkeypatch, na
     assert found >= 50
 
 
+def _talos_hands_through(robot, threads: int, ticks: int = 60):
+    """TALOS driving its hands through each other, feet held, under self-collision avoidance
+    with the kernel's Coal queries on `threads` threads: (q per tick, the scene)."""
+    scene = wbik.CollisionScene(robot, threads=threads)
+    hands = [wbik.FrameTask(robot, f, 10.0, 0.0) for f in
+             ("gripper_left_base_link", "gripper_right_base_link")]
+    feet = [wbik.FrameTask(robot, f, 100.0, 100.0) for f in ("left_sole_link", "right_sole_link")]
+    tasks = [*hands, *feet, wbik.ComTask(robot, 1.0), wbik.PostureTask(robot, 1e-3)]
+    solver = wbik.WeightedSolver(wbik.Stack(robot.nv, tasks, [
+        wbik.ConfigurationLimit(robot), wbik.VelocityLimit(robot),
+        wbik.CollisionAvoidance(scene)]))
+    conf = wbik.Configuration(robot)
+    for t in tasks:
+        t.set_target_from_configuration(conf)
+    starts = [h.target.translation.copy() for h in hands]
+    out = []
+    for k in range(ticks):  # each hand 0.4 m across, to the other side
+        s = min(1.0, k / 40)
+        for h, p0, side in zip(hands, starts, (-1.0, 1.0)):
+            h.set_target(pin.SE3(h.target.rotation, p0 + [0.15 * s, side * 0.4 * s, 0.1 * s]))
+        solver.step(conf, 0.01)
+        assert solver.report.ok
+        out.append(conf.q.copy())
+    return np.array(out), scene
+
+
+@needs_kernel
+def test_coal_queries_on_two_threads_give_the_same_run(monkeypatch, robots):
+    """The kernel's Coal queries spread over a worker thread: TALOS's hands driven through
+    each other give the very trajectory of the calling thread alone, and the worker took
+    part."""
+    robot = robots("talos")
+    monkeypatch.setenv("WBIK_KERNEL", "1")
+    alone, one = _talos_hands_through(robot, threads=1)
+    shared, two = _talos_hands_through(robot, threads=2)
+    assert one._compiled.threads == 1 and two._compiled.threads == 2
+    assert one._compiled.worker_queries == 0 < two._compiled.worker_queries
+    assert np.array_equal(alone, shared)
+    with pytest.raises(wbik.WbikError, match="threads must be an integer >= 1"):
+        wbik.CollisionScene(robot, threads=0)
+
+
+def _scene_at(scene, q, pairs) -> tuple:
+    """The pairs within range at q (pair, d, rows) and the given pairs' distances."""
+    conf = wbik.Configuration(scene.robot, q)
+    D = scene.distances(conf)
+    return D.pair, D.d, D.rows, scene.pair_distances(conf, pairs)
+
+
+@needs_kernel
+def test_a_forked_process_runs_the_coal_queries_alone(monkeypatch, robots):
+    """A process forked from one whose kernel has a worker thread (which a fork does not
+    copy) finds the same pairs, distances and rows on its calling thread, and ends."""
+    import multiprocessing
+
+    if "fork" not in multiprocessing.get_all_start_methods():
+        pytest.skip("no fork on this platform")
+    robot = robots("talos")
+    monkeypatch.setenv("WBIK_KERNEL", "1")
+    scene = wbik.CollisionScene(robot, threads=2)
+    q = random_configuration(robot, np.random.default_rng(3))
+    scene.distances(wbik.Configuration(robot, q))  # (the worker has run: a pass to copy)
+    assert scene._compiled.worker_queries > 0
+    q[7:] += 0.01
+    pairs = list(range(0, len(scene.pairs), 5))
+    context = multiprocessing.get_context("fork")
+    queue = context.Queue()
+    child = context.Process(target=lambda: queue.put(_scene_at(scene, q, pairs)))
+    child.start()
+    theirs = queue.get(timeout=60)
+    child.join(timeout=60)
+    assert child.exitcode == 0
+    ours = _scene_at(scene, q, pairs)
+    assert len(ours[0]) > 10
+    for a, b in zip(ours, theirs):
+        assert np.array_equal(a, b)
+
+
 @needs_kernel
 def test_the_collision_rows_bounds_are_the_same_on_both_paths():
     """The damper's lower bounds: the kernel's equal the Python formula's bit for bit, over

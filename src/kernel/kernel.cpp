@@ -42,13 +42,20 @@
 
 #include <dlfcn.h>
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <array>
+#include <atomic>
 #include <chrono>
 #include <cmath>
+#include <condition_variable>
+#include <exception>
 #include <memory>
+#include <mutex>
 #include <stdexcept>
 #include <string>
+#include <thread>
 #include <vector>
 
 namespace nb = nanobind;
@@ -1792,6 +1799,132 @@ class IKFinish {
   std::vector<double> wrap_lower_, wrap_upper_, box_lower_, box_upper_;
 };
 
+// Runs a pass's independent per-pair Coal queries on `threads` threads: the caller and
+// threads - 1 workers. Each takes one item at a time (pairs differ in cost), the caller
+// from the front of the list, the workers from its back: a pair tends to stay on one core
+// from tick to tick, its shapes in that core's cache (with both taking from the front, a
+// query cost 1.4x more). The caller never waits for a worker to wake, only for the items a
+// worker took to finish, so a late worker costs nothing. A worker spins for SPIN_SECONDS
+// after its last item (a tick's passes follow each other closely), then sleeps until the
+// next run. Workers do not survive a fork: in a forked process the caller runs alone.
+class PairPool {
+ public:
+  explicit PairPool(size_t threads) : owner_(getpid()) {
+    for (size_t t = 1; t < threads; ++t) workers_.emplace_back([this] { work(); });
+  }
+  ~PairPool() {
+    if (getpid() != owner_) {  // a forked copy: the workers are the parent's, never joined
+      new std::vector<std::thread>(std::move(workers_));  // (left as they are, on purpose)
+      return;
+    }
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      stop_.store(true);
+      claim_.store(word(epoch_ + 1, 0));
+    }
+    wake_.notify_all();
+    for (std::thread &worker : workers_) worker.join();
+  }
+  PairPool(const PairPool &) = delete;
+  PairPool &operator=(const PairPool &) = delete;
+
+  size_t threads() const { return workers_.size() + 1; }
+  // items the workers ran so far
+  size_t worker_items() const { return worker_items_.load(std::memory_order_relaxed); }
+
+  // job(i) for every i < n, spread over the threads; returns when all are done (rethrowing
+  // the first exception a job threw)
+  template <class Job>
+  void run(size_t n, const Job &job) {
+    if (n < 2 || workers_.empty() || n > INDEX || getpid() != owner_) {
+      for (size_t i = 0; i < n; ++i) job(i);
+      return;
+    }
+    context_ = &job;
+    call_ = [](const void *context, size_t i) { (*static_cast<const Job *>(context))(i); };
+    done_.store(0, std::memory_order_relaxed);
+    error_ = nullptr;
+    epoch_ = (epoch_ + 1) & EPOCH;
+    const uint64_t c = word(epoch_, n);
+    claim_.store(c);  // (sequentially consistent, as the load below: see work)
+    if (sleeping_.load() > 0) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      wake_.notify_all();
+    }
+    drain(c, false);
+    while (done_.load(std::memory_order_acquire) < n) pause();
+    if (error_) std::rethrow_exception(error_);
+  }
+
+ private:
+  static constexpr uint64_t INDEX = (uint64_t(1) << 20) - 1, EPOCH = (uint64_t(1) << 24) - 1;
+  static constexpr double SPIN_SECONDS = 2e-4;
+  // the claim word: the run's epoch, its item count and the next item to take
+  static uint64_t word(uint64_t epoch, uint64_t n) { return (epoch << 40) | (n << 20); }
+
+  static void pause() {
+#if defined(__x86_64__) || defined(__i386__)
+    __builtin_ia32_pause();
+#else
+    std::this_thread::yield();
+#endif
+  }
+
+  // takes and runs the items of the run whose claim word was c until none is left
+  void drain(uint64_t c, bool worker) {
+    const uint64_t epoch = c >> 40;
+    while ((c >> 40) == epoch && (c & INDEX) < ((c >> 20) & INDEX)) {
+      const uint64_t taken = worker ? c - (INDEX + 1) : c + 1;
+      if (!claim_.compare_exchange_weak(c, taken, std::memory_order_acq_rel)) continue;
+      if (worker) worker_items_.fetch_add(1, std::memory_order_relaxed);
+      try {
+        call_(context_, size_t(worker ? (taken >> 20) & INDEX : c & INDEX));
+      } catch (...) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        if (!error_) error_ = std::current_exception();
+      }
+      done_.fetch_add(1, std::memory_order_release);
+      c = claim_.load(std::memory_order_acquire);
+    }
+  }
+
+  void work() {
+    uint64_t seen = 0;  // the epoch last drained
+    while (!stop_.load()) {
+      const uint64_t c = claim_.load(std::memory_order_acquire);
+      if ((c >> 40) != seen) {
+        seen = c >> 40;
+        drain(c, true);
+        continue;
+      }
+      const double until = now() + SPIN_SECONDS;
+      while ((claim_.load(std::memory_order_acquire) >> 40) == seen && now() < until) pause();
+      if ((claim_.load(std::memory_order_acquire) >> 40) != seen) continue;
+      // Sleep. Dekker's handshake with run: this thread counts itself asleep, then reads the
+      // claim word; run writes it, then reads the count (both sequentially consistent): one
+      // of them sees the other's write, so a run is never missed.
+      std::unique_lock<std::mutex> lock(mutex_);
+      sleeping_.fetch_add(1);
+      wake_.wait(lock, [&] { return (claim_.load() >> 40) != seen || stop_.load(); });
+      sleeping_.fetch_sub(1);
+    }
+  }
+
+  const pid_t owner_;
+  std::vector<std::thread> workers_;
+  std::atomic<uint64_t> claim_{0};
+  std::atomic<size_t> done_{0};
+  std::atomic<int> sleeping_{0};
+  std::atomic<bool> stop_{false};
+  std::atomic<size_t> worker_items_{0};
+  uint64_t epoch_ = 0;  // the caller's last run
+  const void *context_ = nullptr;
+  void (*call_)(const void *, size_t) = nullptr;
+  std::exception_ptr error_;
+  std::mutex mutex_;
+  std::condition_variable wake_;
+};
+
 // The narrow phase of a CollisionScene and its distance rows (CollisionScene.distances and
 // _assemble give the formulas): for each candidate pair of the broad phase that temporal
 // coherence does not prove out of range (see operator()), Coal's distance; the pairs closer
@@ -1809,10 +1942,11 @@ class CollisionNarrow {
   // margin test and distance for every candidate, as the Python path
   // every_pair (with coherent): `near` takes every pair as a candidate, temporal coherence
   // as its broad phase, unless a geometry moved further than `below` since the last call
+  // threads: how many threads run a pass's Coal queries (PairPool; 1: the caller alone)
   CollisionNarrow(nb::object model, nb::object geometry, nb::object geometry_data,
                   std::vector<Eigen::Index> joint_a, std::vector<Eigen::Index> joint_b,
                   nb::object broad, std::vector<Eigen::Index> unbounded, bool coherent,
-                  bool every_pair)
+                  bool every_pair, size_t threads)
       : coherent_(coherent), every_pair_(every_pair && coherent),
         objects_{model, geometry, geometry_data, broad},
         model_(wrapped<Model>(model, "a pin.Model")),
@@ -1821,7 +1955,8 @@ class CollisionNarrow {
         broad_(broad.is_none() ? nullptr : &wrapped<BroadPhase>(broad, "a pin.BroadPhaseManager_"
                                                                        "DynamicAABBTreeCollisionManager")),
         collect_(geometry_, gdata_), unbounded_(std::move(unbounded)),
-        joint_a_(std::move(joint_a)), joint_b_(std::move(joint_b)), columns_(model_.njoints) {
+        joint_a_(std::move(joint_a)), joint_b_(std::move(joint_b)), columns_(model_.njoints),
+        pool_(std::max<size_t>(threads, 1)) {
     if (joint_a_.size() != geometry_.collisionPairs.size() || joint_b_.size() != joint_a_.size())
       throw nb::value_error("CollisionNarrow: one joint per side of every pair");
     if (broad_ != nullptr && (&broad_->getGeometryModel() != &geometry_ ||
@@ -1844,6 +1979,7 @@ class CollisionNarrow {
           geometry_.geometryObjects[ids.first].geometry->getObjectType() == coal::OT_GEOM &&
           geometry_.geometryObjects[ids.second].geometry->getObjectType() == coal::OT_GEOM);
     placed_.resize(pairs);
+    odometer_at_.assign(pairs, 0.0);
   }
 
   // (pair, d, p_a, p_b, n, rows) of the candidates closer than `below`, at `data`'s kinematics
@@ -1860,6 +1996,7 @@ class CollisionNarrow {
   // leaving that warm start alone).
   nb::tuple operator()(nb::handle data_obj, const std::vector<Eigen::Index> &candidates,
                        double below) {
+    advance();
     scan(wrapped<Data>(data_obj, "a pin.Data"), candidates, below, last_);
     return last_.arrays();
   }
@@ -1899,7 +2036,8 @@ class CollisionNarrow {
   void near_into(const Data &data, double below, Found &out) {
     const double start = now();
     pinocchio::updateGeometryPlacements(model_, data, geometry_, gdata_);
-    if (broad_ == nullptr || (every_pair_ && jump() <= below)) {
+    const double jump = advance();
+    if (broad_ == nullptr || (every_pair_ && jump <= below)) {
       // every pair a candidate: temporal coherence is the broad phase
       candidates_.resize(geometry_.collisionPairs.size());
       for (size_t k = 0; k < candidates_.size(); ++k) candidates_[k] = Eigen::Index(k);
@@ -1920,16 +2058,22 @@ class CollisionNarrow {
   // (Coal's tests and distances), the distance rows
   const std::array<double, 3> &seconds() const { return seconds_; }
 
-  // How far any geometry moved since the last pass (moved; infinite at the first): after a
-  // jump (converged IK's next start) coherence proves few pairs out of range, and the broad
-  // phase is cheaper.
-  double jump() {
+  // A new pass at the present geometry placements: each geometry's odometer (see scan) runs
+  // on by how far it moved since the last pass (moved). Returns the most any moved (infinite
+  // at the first pass): after a jump (converged IK's next start) coherence proves few pairs
+  // out of range, and the broad phase is cheaper.
+  double advance() {
     const size_t n = gdata_.oMg.size();
     double most = INFINITY;
     if (seen_.size() == n) {
       most = 0.0;
-      for (size_t g = 0; g < n; ++g)
-        if (!std::isinf(extent_[g].radius)) most = std::max(most, moved(gdata_.oMg[g], seen_[g], extent_[g]));
+      for (size_t g = 0; g < n; ++g) {
+        const double step = moved(gdata_.oMg[g], seen_[g], extent_[g]);
+        odometer_[g] += step;
+        if (!std::isinf(extent_[g].radius)) most = std::max(most, step);
+      }
+    } else {
+      odometer_.assign(n, 0.0);
     }
     seen_.assign(gdata_.oMg.begin(), gdata_.oMg.end());
     return most;
@@ -1942,45 +2086,24 @@ class CollisionNarrow {
   void scan(const Data &data, const std::vector<Eigen::Index> &candidates, double below,
             Found &out) {
     const double start = now();
-    found_.clear();
     skipped_ = tested_ = 0;
     candidates_seen_ = candidates.size();
     checked_.clear();  // (a new pass: no trial placements of limit_step yet)
+    queried_.clear();
     for (Eigen::Index k : candidates) {
       const pinocchio::PairIndex pair = checked_pair(k);
-      if (!coherent_) {  // the Python path's calls: Coal's margin test, then its distance
-        if (pinocchio::computeCollision(geometry_, gdata_, pair) &&
-            pinocchio::computeDistance(geometry_, gdata_, pair).min_distance < below)
-          found_.push_back(pair);
-        continue;
-      }
-      const pinocchio::CollisionPair &ids = geometry_.collisionPairs[pair];
-      const pinocchio::SE3 &Ma = gdata_.oMg[ids.first], &Mb = gdata_.oMg[ids.second];
-      Placed &last = placed_[pair];
-      if (stays_above(pair, below)) {
+      if (coherent_ && stays_above_since(pair, below)) {
         ++skipped_;
         continue;
       }
-      // Out of range when last seen: Coal's margin test first (the Python path's), a third of
-      // a distance's cost. When it finds the pair out of range again, the distance is at
-      // least the margin, and at least Coal's lower bound of it: between two shapes (hulls,
-      // primitives) GJK's, the margin taken off; on a mesh the least of its bounding
-      // volumes' (the margin not taken off) and its triangles' (taken off).
-      const double margin = gdata_.collisionRequests[pair].security_margin;
-      if (out_[pair] && margin >= below && !pinocchio::computeCollision(geometry_, gdata_, pair)) {
-        double bound = gdata_.collisionResults[pair].distance_lower_bound;
-        if (shapes_[pair]) bound += margin;
-        floor_[pair] = (std::isfinite(bound) && bound < 1e300 ? std::max(bound, margin) : margin) -
-                       COHERENCE_SLACK;
-        last = {Ma, Mb};
-        ++tested_;
-        continue;
-      }
-      const double d = distance(pair, below);
-      out_[pair] = d >= below;
-      if (d < below) found_.push_back(pair);
-      floor_[pair] = d - COHERENCE_SLACK;
-      last = {Ma, Mb};
+      queried_.push_back(pair);
+    }
+    outcome_.resize(queried_.size());
+    pool_.run(queried_.size(), [&](size_t i) { outcome_[i] = query(queried_[i], below); });
+    found_.clear();
+    for (size_t i = 0; i < queried_.size(); ++i) {
+      if (outcome_[i] == FOUND) found_.push_back(queried_[i]);
+      tested_ += outcome_[i] == TESTED;
     }
     const double rows_start = now();
     seconds_[1] += rows_start - start;
@@ -2004,7 +2127,54 @@ class CollisionNarrow {
     seconds_[2] += now() - rows_start;
   }
 
+  // What a pass's Coal queries found of a pair not proven out of range (it touches only the
+  // pair's own results and coherence state, so pairs run in parallel)
+  enum Outcome : char { OUT, TESTED, FOUND };
+  Outcome query(pinocchio::PairIndex pair, double below) {
+    if (!coherent_)  // the Python path's calls: Coal's margin test, then its distance
+      return pinocchio::computeCollision(geometry_, gdata_, pair) &&
+                     pinocchio::computeDistance(geometry_, gdata_, pair).min_distance < below
+                 ? FOUND
+                 : OUT;
+    const pinocchio::CollisionPair &ids = geometry_.collisionPairs[pair];
+    const Placed now_placed{gdata_.oMg[ids.first], gdata_.oMg[ids.second]};
+    const double odometers = odometer_[ids.first] + odometer_[ids.second];
+    // Out of range when last seen: Coal's margin test first (the Python path's), a third of
+    // a distance's cost. When it finds the pair out of range again, the distance is at
+    // least the margin, and at least Coal's lower bound of it: between two shapes (hulls,
+    // primitives) GJK's, the margin taken off; on a mesh the least of its bounding
+    // volumes' (the margin not taken off) and its triangles' (taken off).
+    const double margin = gdata_.collisionRequests[pair].security_margin;
+    Outcome outcome = TESTED;
+    if (out_[pair] && margin >= below && !pinocchio::computeCollision(geometry_, gdata_, pair)) {
+      double bound = gdata_.collisionResults[pair].distance_lower_bound;
+      if (shapes_[pair]) bound += margin;
+      floor_[pair] = (std::isfinite(bound) && bound < 1e300 ? std::max(bound, margin) : margin) -
+                     COHERENCE_SLACK;
+    } else {
+      const double d = distance(pair, below);
+      out_[pair] = d >= below;
+      outcome = d < below ? FOUND : OUT;
+      floor_[pair] = d - COHERENCE_SLACK;
+    }
+    placed_[pair] = now_placed;
+    odometer_at_[pair] = odometers;
+    return outcome;
+  }
+
+  // Whether temporal coherence proves the pair at or above `level` at the present
+  // placements: first by the odometers (the sum of its geometries' moves pass by pass bounds
+  // their move since it was placed, by the triangle inequality: one subtraction), then by
+  // the placements themselves (stays_above, tighter).
+  bool stays_above_since(pinocchio::PairIndex pair, double level) const {
+    const pinocchio::CollisionPair &ids = geometry_.collisionPairs[pair];
+    const double travel = odometer_[ids.first] + odometer_[ids.second] - odometer_at_[pair];
+    return travel <= floor_[pair] - level || stays_above(pair, level);
+  }
+
   size_t skipped() const { return skipped_; }
+  size_t threads() const { return pool_.threads(); }
+  size_t worker_queries() const { return pool_.worker_items(); }
   size_t tested() const { return tested_; }
   size_t candidates() const { return candidates_seen_; }
   // pairs the last limit_step checked (0: it left the geometry placements as they were)
@@ -2086,11 +2256,16 @@ class CollisionNarrow {
       pinocchio::integrate(model_, q0, (fraction * v).eval(), trial_q_);
     pinocchio::forwardKinematics(model_, *trial_, trial_q_);
     pinocchio::updateGeometryPlacements(model_, *trial_, geometry_, gdata_);
+    // a pair that cannot have moved down to its floor holds without Coal (see operator())
+    queried_.clear();
     for (size_t i = 0; i < pairs.size(); ++i) {
-      const pinocchio::PairIndex pair(pairs[i]);
-      // a pair that cannot have moved down to its floor holds without Coal (see operator())
-      end_[i] = coherent_ && stays_above(pair, low[i]) ? INFINITY : distance(pair);
+      end_[i] = INFINITY;
+      if (!(coherent_ && stays_above(pinocchio::PairIndex(pairs[i]), low[i]))) queried_.push_back(i);
     }
+    pool_.run(queried_.size(), [&](size_t j) {
+      const size_t i = queried_[j];
+      end_[i] = distance(pinocchio::PairIndex(pairs[i]));
+    });
   }
 
   // Coal's distance of a pair at the present placements, its GJK warm start put back as it
@@ -2203,12 +2378,16 @@ class CollisionNarrow {
   std::vector<Eigen::Index> joint_a_, joint_b_;
   std::vector<std::vector<Eigen::Index>> columns_;  // per joint: the velocity columns moving it
   std::vector<pinocchio::PairIndex> found_;         // scratch
+  std::vector<size_t> queried_;                     // scratch: a pass's pairs for Coal
+  std::vector<Outcome> outcome_;                    // scratch: what their queries found
   std::vector<Extent> extent_;  // per geometry
   std::vector<double> floor_;   // per pair: a lower bound of its distance at placed_ (m)
   std::vector<char> out_;       // per pair: out of range when last computed
   std::vector<char> shapes_;    // per pair: both geometries shapes (no mesh, height field, octree)
   std::vector<Placed> placed_;  // per pair
-  std::vector<pinocchio::SE3> seen_;  // per geometry: its placement at the last near (jump)
+  std::vector<pinocchio::SE3> seen_;  // per geometry: its placement at the last pass
+  std::vector<double> odometer_;      // per geometry: the sum of its moves pass by pass (m)
+  std::vector<double> odometer_at_;   // per pair: its geometries' odometers at placed_
   size_t skipped_ = 0;          // candidates of the last call left out by coherence, ...
   size_t tested_ = 0;           // ... by Coal's margin test alone
   size_t candidates_seen_ = 0;  // the last call's candidates
@@ -2217,6 +2396,7 @@ class CollisionNarrow {
   std::vector<double> end_;  // limit_step's distances at the trial configuration
   Found last_;               // what the last near or call found
   std::array<double, 3> seconds_{};
+  PairPool pool_;  // (last: its workers stop first)
 };
 
 // CollisionAvoidance.rows' lower bound (wbik/constraints/collision.py, damper_lower, gives
@@ -2373,11 +2553,11 @@ NB_MODULE(_kernel, m) {
   nb::class_<CollisionNarrow>(m, "CollisionNarrow")
       .def(nb::init<nb::object, nb::object, nb::object, std::vector<Eigen::Index>,
                     std::vector<Eigen::Index>, nb::object, std::vector<Eigen::Index>, bool,
-                    bool>(),
+                    bool, size_t>(),
            nb::arg("model"), nb::arg("geometry"), nb::arg("geometry_data"), nb::arg("joint_a"),
            nb::arg("joint_b"), nb::arg("broad") = nb::none(),
            nb::arg("unbounded") = std::vector<Eigen::Index>(), nb::arg("coherent") = true,
-           nb::arg("every_pair") = false)
+           nb::arg("every_pair") = false, nb::arg("threads") = 1)
       .def("__call__", &CollisionNarrow::operator(), nb::arg("data"), nb::arg("candidates"),
            nb::arg("below"))
       .def("near", &CollisionNarrow::near, nb::arg("data"), nb::arg("below"))
@@ -2393,7 +2573,9 @@ NB_MODULE(_kernel, m) {
         return nb::make_tuple(t[0], t[1], t[2]);
       })
       .def_prop_ro("candidates", &CollisionNarrow::candidates)
-      .def_prop_ro("checked", &CollisionNarrow::checked);
+      .def_prop_ro("checked", &CollisionNarrow::checked)
+      .def_prop_ro("threads", &CollisionNarrow::threads)
+      .def_prop_ro("worker_queries", &CollisionNarrow::worker_queries);
   nb::class_<CollisionDamper>(m, "CollisionDamper")
       .def(nb::init<nb::object, int64_t, double, double, double, double, double, double,
                     double>(),

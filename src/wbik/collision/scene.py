@@ -18,6 +18,7 @@ The robot geometry is always a; an obstacle is always b.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,6 +37,9 @@ DEFAULT_INFLUENCE_DISTANCE = 0.05  # m
 # as the broad phase (cheaper than the AABB tree's update and traversal), unless the
 # geometry jumped further than the influence distance since its last pass (docs/kernel.md)
 EVERY_PAIR_LIMIT = 2000
+# The kernel runs a pass's Coal queries on this many threads where the machine has as many
+# cores (the caller and one worker: docs/kernel.md)
+DEFAULT_THREADS = 2
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -76,18 +80,27 @@ class CollisionScene:
     obstacles: Obstacle objects; each is paired with every robot geometry that is not on the
         link carrying it (for a world obstacle: not on a link fixed to the world, which
         could not move away).
+    threads: how many threads the compiled kernel runs Coal's queries on (default
+        ``DEFAULT_THREADS``, at most the machine's cores; 1: the calling thread alone). The
+        results do not depend on it; the Python path runs on the calling thread.
     """
 
     def __init__(self, robot: Robot, obstacles: list[Obstacle] = (), *,
                  self_collision: bool = True,
                  safety_distance: float = DEFAULT_SAFETY_DISTANCE,
                  influence_distance: float = DEFAULT_INFLUENCE_DISTANCE,
-                 include=(), exclude=(), exact_meshes: bool = False):
+                 include=(), exclude=(), exact_meshes: bool = False,
+                 threads: int | None = None):
         if not (np.isfinite(safety_distance) and safety_distance >= 0):
             raise WbikError(f"safety_distance must be >= 0 m, got {safety_distance}")
         if not (np.isfinite(influence_distance) and influence_distance > safety_distance):
             raise WbikError(f"influence_distance ({influence_distance} m) must be greater than "
                             f"safety_distance ({safety_distance} m)")
+        if threads is None:
+            threads = min(DEFAULT_THREADS, os.cpu_count() or 1)
+        elif isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+            raise WbikError(f"threads must be an integer >= 1, got {threads!r}")
+        self.threads = threads
         self.robot, self.model = robot, robot.model
         self.safety_distance, self.influence_distance = safety_distance, influence_distance
         self.exact_meshes = exact_meshes
@@ -156,7 +169,7 @@ class CollisionScene:
         self._compiled = None if not kernel.active() else kernel.compiled.CollisionNarrow(
             self.model, geometry, self.geometry_data, self._joint_a.tolist(),
             self._joint_b.tolist(), broad=self._broad, unbounded=self._unbounded,
-            every_pair=len(pairs) <= EVERY_PAIR_LIMIT)
+            every_pair=len(pairs) <= EVERY_PAIR_LIMIT, threads=threads)
         self._cache_key = None
         self._last: Distances | None = None
         self._pending = None  # the kernel object holding the last distances, read on demand

@@ -223,7 +223,7 @@ def _make_scene(cfg: StackConfig, src: Source, robot: Robot, conf: Configuration
                self_collision=spec.self_collision, safety_distance=spec.safety_distance,
                influence_distance=spec.influence_distance,
                include=[tuple(p) for p in spec.include], exclude=[tuple(p) for p in spec.exclude],
-               exact_meshes=spec.exact_meshes)
+               exact_meshes=spec.exact_meshes, threads=spec.threads)
     return scene, motions
 
 

@@ -74,6 +74,7 @@ Quaternion = Annotated[list[Finite], Field(min_length=4, max_length=4)]
 Weight = Union[NonNegative, Annotated[list[NonNegative], Field(min_length=1)]]
 Gain = Annotated[float, _NUMBER, Field(allow_inf_nan=False, gt=0.0, le=1.0)]
 Priority = Annotated[int, BeforeValidator(_integer), Field(ge=0, le=1_000_000)]
+Threads = Annotated[int, BeforeValidator(_integer), Field(ge=1, le=256)]
 Bool = StrictBool  # true or false, not 1 or "yes" (YAML's yes/no/on/off are booleans)
 
 # A robot given by name: a registry or example-robot-data name, never a path (``../..``
@@ -455,6 +456,7 @@ class CollisionsSpec(Strict):
     gain: Positive = 1.0  # m/s: closing speed allowed at d_i (velocity damper)
     hard: Bool = True  # the damper rows; false: no constraint (a `collision` task's cost)
     exact_meshes: Bool = False  # distances on the meshes instead of their convex hulls
+    threads: Threads | None = None  # threads for Coal's queries (none: 2, at most the cores)
     include: list[NamePair] = []  # [link_a, link_b] pairs (globs) always watched
     exclude: list[NamePair] = []  # [link_a, link_b] pairs (globs) never watched
     obstacles: list[ObstacleSpec] = []
