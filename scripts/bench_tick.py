@@ -182,8 +182,9 @@ class WbikCollisionTick:
     """A collision scenario in wbik; collisions=False: the same stack without the rows."""
 
     def __init__(self, scenario_name: str, backend: str = "daqp", collisions: bool = True,
-                 coherent: bool = True):
-        """coherent=False: the kernel's narrow phase runs Coal on every candidate."""
+                 coherent: bool = True, threads: int | None = None):
+        """coherent=False: the kernel's narrow phase runs Coal on every candidate; threads:
+        the scene's (None: its default)."""
         import collision_scenarios as cs
 
         self.cs = cs
@@ -200,7 +201,8 @@ class WbikCollisionTick:
                      for o in sc.obstacles]
         self.scene = wbik.CollisionScene(robot, obstacles, self_collision=sc.self_collision,
                                          safety_distance=cs.SAFETY_DISTANCE,
-                                         influence_distance=cs.INFLUENCE_DISTANCE)
+                                         influence_distance=cs.INFLUENCE_DISTANCE,
+                                         threads=threads)
         scene = self.scene
         if not coherent and scene._compiled is not None:  # (the scene's own narrow phase)
             scene._compiled = wbik.kernel.compiled.CollisionNarrow(
@@ -415,6 +417,8 @@ def run_collisions(args) -> None:
                 benches["wbik+coll-python"] = WbikCollisionTick(name, backend)
         if args.every_candidate:  # the kernel without temporal coherence
             benches["wbik+coll-every"] = WbikCollisionTick(name, backend, coherent=False)
+        if args.one_thread:  # the kernel's Coal queries on the calling thread alone
+            benches["wbik+coll-1thread"] = WbikCollisionTick(name, backend, threads=1)
         scene = benches["wbik+coll"].scene
         pairs = scene.pair_names
         n_self = sum(not n.split("/")[1].startswith("obstacle:") for n in pairs)
@@ -467,6 +471,9 @@ def run_collisions(args) -> None:
             ratio("wbik+coll", "wbik+coll-python")
         if args.every_candidate:
             ratio("wbik+coll", "wbik+coll-every")
+        if args.one_thread:
+            ratio("wbik+coll-1thread", "wbik-nocoll")
+            ratio("wbik+coll", "wbik+coll-1thread")
         for key in benches:
             if key.startswith("pink") and key != "pink-nocoll":
                 ratio("wbik+coll", key)
@@ -627,6 +634,9 @@ def main() -> None:
     parser.add_argument("--every-candidate", action="store_true",
                         help="with --collisions: also time the compiled kernel without its "
                         "temporal coherence (Coal on every broad-phase candidate)")
+    parser.add_argument("--one-thread", action="store_true",
+                        help="with --collisions: also time the kernel with Coal's queries on "
+                        "the calling thread alone (CollisionScene threads=1)")
     add_placo_options(parser)
     args = parser.parse_args()
     args.ticks_given = args.ticks is not None

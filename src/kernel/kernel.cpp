@@ -1805,8 +1805,9 @@ class IKFinish {
 // from tick to tick, its shapes in that core's cache (with both taking from the front, a
 // query cost 1.4x more). The caller never waits for a worker to wake, only for the items a
 // worker took to finish, so a late worker costs nothing. A worker spins for SPIN_SECONDS
-// after its last item (a tick's passes follow each other closely), then sleeps until the
-// next run. Workers do not survive a fork: in a forked process the caller runs alone.
+// after its last item (a tick's passes follow each other closely), then sleeps until a run
+// of WAKE_ITEMS items or more. Workers do not survive a fork: in a forked process the
+// caller runs alone.
 class PairPool {
  public:
   explicit PairPool(size_t threads) : owner_(getpid()) {
@@ -1836,7 +1837,10 @@ class PairPool {
   // the first exception a job threw)
   template <class Job>
   void run(size_t n, const Job &job) {
-    if (n < 2 || workers_.empty() || n > INDEX || getpid() != owner_) {
+    // (a sleeping worker is woken only for a run worth the wake-up: on the panda's 11
+    // queries a pass, waking it cost more than it saved)
+    if (n < 2 || workers_.empty() || n > INDEX || (n < WAKE_ITEMS && sleeping_.load() > 0) ||
+        getpid() != owner_) {
       for (size_t i = 0; i < n; ++i) job(i);
       return;
     }
@@ -1859,6 +1863,7 @@ class PairPool {
  private:
   static constexpr uint64_t INDEX = (uint64_t(1) << 20) - 1, EPOCH = (uint64_t(1) << 24) - 1;
   static constexpr double SPIN_SECONDS = 2e-4;
+  static constexpr size_t WAKE_ITEMS = 16;
   // the claim word: the run's epoch, its item count and the next item to take
   static uint64_t word(uint64_t epoch, uint64_t n) { return (epoch << 40) | (n << 20); }
 

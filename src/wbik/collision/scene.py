@@ -211,14 +211,17 @@ class CollisionScene:
         return [(obstacle, index) for obstacle, index, _, _ in self._slots]
 
     # ---- per configuration ---------------------------------------------------------------
-    def _place_obstacles(self) -> None:
+    def _place_obstacles(self) -> bool:
         """Each obstacle whose pose was set since at its new pose; the cached distances
-        dropped if one moved."""
+        dropped if one moved. Returns whether one moves by itself (``moving``)."""
+        moving = False
         for k, (obstacle, index, parent, version) in enumerate(self._slots):
             if obstacle.version != version:
                 self.geometry.geometryObjects[index].placement = parent * obstacle.target
                 self._slots[k] = (obstacle, index, parent, obstacle.version)
                 self._cache_key = None
+            moving = moving or obstacle.feedforward is not None
+        return moving
 
     def distances(self, conf: Configuration) -> Distances:
         """The pairs within the influence distance at conf (updated), computed once per
@@ -248,11 +251,13 @@ class CollisionScene:
         self._cache_key = key
         return self._last
 
-    def fresh(self, conf: Configuration) -> bool:
+    def fresh(self, conf: Configuration) -> bool | None:
         """Before the kernel finds the pairs within range at conf itself: the obstacles
         placed, and whether it must (False: ``distances(conf)`` found them, the narrow
-        phase holds them)."""
-        self._place_obstacles()
+        phase holds them); None when an obstacle moves by itself (``moving``: the kernel
+        cannot write the rows)."""
+        if self._place_obstacles():
+            return None
         return conf.stamp != self._cache_key or self._pending is not None or self._last is None
 
     def found_by(self, source, key) -> None:

@@ -123,7 +123,7 @@ class CollisionAvoidance:
             self.check_dt(dt)
         scene = self.scene
         fresh = scene.fresh(conf)
-        if scene.moving:
+        if fresh is None:
             return None
         ds, di = scene.safety_distance, scene.influence_distance
         key = (slot, self.gain, ds, di)  # (the damper holds them: made anew when one changes)
