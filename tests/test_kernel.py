@@ -905,30 +905,50 @@ def _scene_at(scene, q, pairs) -> tuple:
 @needs_kernel
 def test_a_forked_process_runs_the_coal_queries_alone(monkeypatch, robots):
     """A process forked from one whose kernel has a worker thread (which a fork does not
-    copy) finds the same pairs, distances and rows on its calling thread, and ends."""
+    copy), asleep at the fork, finds the same pairs, distances and rows on its calling
+    thread, and drops the kernel's narrow phase and ends without waiting for that worker."""
     import multiprocessing
+    import time
 
     if "fork" not in multiprocessing.get_all_start_methods():
         pytest.skip("no fork on this platform")
     robot = robots("talos")
     monkeypatch.setenv("WBIK_KERNEL", "1")
     scene = wbik.CollisionScene(robot, threads=2)
-    q = random_configuration(robot, np.random.default_rng(3))
-    scene.distances(wbik.Configuration(robot, q))  # (the worker has run: a pass to copy)
+    rng = np.random.default_rng(3)
+    for _ in range(50):  # passes until the worker, started with the scene, has taken part
+        q = random_configuration(robot, rng)
+        scene.distances(wbik.Configuration(robot, q))
+        if scene._compiled.worker_queries > 0:
+            break
     assert scene._compiled.worker_queries > 0
     q[7:] += 0.01
     pairs = list(range(0, len(scene.pairs), 5))
     context = multiprocessing.get_context("fork")
     queue = context.Queue()
-    child = context.Process(target=lambda: queue.put(_scene_at(scene, q, pairs)))
+
+    def in_child() -> None:
+        queue.put(_scene_at(scene, q, pairs))
+        scene._compiled = None  # (its last reference: the narrow phase and its pool go)
+
+    time.sleep(0.05)  # (the worker, idle, goes to sleep)
+    child = context.Process(target=in_child)
     child.start()
     theirs = queue.get(timeout=60)
     child.join(timeout=60)
+    if child.exitcode is None:
+        child.kill()
     assert child.exitcode == 0
     ours = _scene_at(scene, q, pairs)
     assert len(ours[0]) > 10
     for a, b in zip(ours, theirs):
         assert np.array_equal(a, b)
+    narrow, conf = scene._compiled, wbik.Configuration(robot, q)
+    with pytest.raises(ValueError, match="a pair given twice"):
+        narrow(conf.data, [4, 2, 4], 0.05)
+    with pytest.raises(ValueError, match="a pair given twice"):
+        narrow.limit_step(q, np.zeros(robot.nv), np.array([3, 3]), np.array([0.01, 0.01]),
+                          0.02, 0.009)
 
 
 @needs_kernel

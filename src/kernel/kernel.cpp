@@ -51,6 +51,7 @@
 #include <cmath>
 #include <condition_variable>
 #include <exception>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <stdexcept>
@@ -1811,20 +1812,23 @@ class IKFinish {
 class PairPool {
  public:
   explicit PairPool(size_t threads) : owner_(getpid()) {
-    for (size_t t = 1; t < threads; ++t) workers_.emplace_back([this] { work(); });
+    try {
+      for (size_t t = 1; t < threads; ++t) workers_.emplace_back([this] { work(); });
+    } catch (...) {  // (a thread that cannot start: those started stop first)
+      stop();
+      throw;
+    }
   }
   ~PairPool() {
-    if (getpid() != owner_) {  // a forked copy: the workers are the parent's, never joined
-      new std::vector<std::thread>(std::move(workers_));  // (left as they are, on purpose)
+    if (getpid() != owner_) {
+      // A forked copy: the workers, the mutex and the condition variable are the parent's
+      // (a worker asleep at the fork would wait on the condition variable forever, and
+      // destroying it waits for that waiter): left as they are, on purpose.
+      new std::vector<std::thread>(std::move(workers_));
+      sync_.release();
       return;
     }
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      stop_.store(true);
-      claim_.store(word(epoch_ + 1, 0));
-    }
-    wake_.notify_all();
-    for (std::thread &worker : workers_) worker.join();
+    stop();
   }
   PairPool(const PairPool &) = delete;
   PairPool &operator=(const PairPool &) = delete;
@@ -1833,8 +1837,9 @@ class PairPool {
   // items the workers ran so far
   size_t worker_items() const { return worker_items_.load(std::memory_order_relaxed); }
 
-  // job(i) for every i < n, spread over the threads; returns when all are done (rethrowing
-  // the first exception a job threw)
+  // job(i) for every i < n, spread over the threads; returns when all are done, rethrowing
+  // an exception a job threw (on the caller alone: at the first; spread: when all are done,
+  // the one caught first). The items must touch distinct state.
   template <class Job>
   void run(size_t n, const Job &job) {
     // (a sleeping worker is woken only for a run worth the wake-up: on the panda's 11
@@ -1852,8 +1857,8 @@ class PairPool {
     const uint64_t c = word(epoch_, n);
     claim_.store(c);  // (sequentially consistent, as the load below: see work)
     if (sleeping_.load() > 0) {
-      std::lock_guard<std::mutex> lock(mutex_);
-      wake_.notify_all();
+      { std::lock_guard<std::mutex> lock(sync_->mutex); }  // (a worker checking the word
+      sync_->wake.notify_all();                          // before sleeping has slept)
     }
     drain(c, false);
     while (done_.load(std::memory_order_acquire) < n) pause();
@@ -1885,7 +1890,7 @@ class PairPool {
       try {
         call_(context_, size_t(worker ? (taken >> 20) & INDEX : c & INDEX));
       } catch (...) {
-        std::lock_guard<std::mutex> lock(mutex_);
+        std::lock_guard<std::mutex> lock(sync_->mutex);
         if (!error_) error_ = std::current_exception();
       }
       done_.fetch_add(1, std::memory_order_release);
@@ -1908,11 +1913,21 @@ class PairPool {
       // Sleep. Dekker's handshake with run: this thread counts itself asleep, then reads the
       // claim word; run writes it, then reads the count (both sequentially consistent): one
       // of them sees the other's write, so a run is never missed.
-      std::unique_lock<std::mutex> lock(mutex_);
+      std::unique_lock<std::mutex> lock(sync_->mutex);
       sleeping_.fetch_add(1);
-      wake_.wait(lock, [&] { return (claim_.load() >> 40) != seen || stop_.load(); });
+      sync_->wake.wait(lock, [&] { return (claim_.load() >> 40) != seen || stop_.load(); });
       sleeping_.fetch_sub(1);
     }
+  }
+
+  void stop() {
+    {
+      std::lock_guard<std::mutex> lock(sync_->mutex);
+      stop_.store(true);
+      claim_.store(word(epoch_ + 1, 0));
+    }
+    sync_->wake.notify_all();
+    for (std::thread &worker : workers_) worker.join();
   }
 
   const pid_t owner_;
@@ -1926,8 +1941,11 @@ class PairPool {
   const void *context_ = nullptr;
   void (*call_)(const void *, size_t) = nullptr;
   std::exception_ptr error_;
-  std::mutex mutex_;
-  std::condition_variable wake_;
+  struct Sync {
+    std::mutex mutex;
+    std::condition_variable wake;
+  };
+  std::unique_ptr<Sync> sync_ = std::make_unique<Sync>();  // (a forked copy leaks it)
 };
 
 // The narrow phase of a CollisionScene and its distance rows (CollisionScene.distances and
@@ -2001,6 +2019,7 @@ class CollisionNarrow {
   // leaving that warm start alone).
   nb::tuple operator()(nb::handle data_obj, const std::vector<Eigen::Index> &candidates,
                        double below) {
+    checked_pairs(candidates.data(), candidates.size());
     advance();
     scan(wrapped<Data>(data_obj, "a pin.Data"), candidates, below, last_);
     return last_.arrays();
@@ -2210,7 +2229,7 @@ class CollisionNarrow {
     if (q.size() != size_t(model_.nq) || dq.size() != size_t(model_.nv) ||
         d.size() != all_pairs.size())
       throw nb::value_error("CollisionNarrow.limit_step: arrays of inconsistent sizes");
-    for (size_t i = 0; i < all_pairs.size(); ++i) checked_pair(all_pairs.data()[i]);
+    checked_pairs(all_pairs.data(), all_pairs.size());
     return limit(q.data(), dq.data(), all_pairs.data(), d.data(), d.size(), near, floor);
   }
 
@@ -2295,6 +2314,17 @@ class CollisionNarrow {
     return pinocchio::PairIndex(k);
   }
 
+  // pair indices given from Python: each valid, none twice (their queries run in parallel)
+  void checked_pairs(const Eigen::Index *pairs, size_t n) const {
+    for (size_t i = 0; i < n; ++i) checked_pair(pairs[i]);
+    if (std::adjacent_find(pairs, pairs + n, std::greater_equal<Eigen::Index>()) == pairs + n)
+      return;  // (increasing, as a pass gives them)
+    std::vector<Eigen::Index> sorted(pairs, pairs + n);
+    std::sort(sorted.begin(), sorted.end());
+    if (std::adjacent_find(sorted.begin(), sorted.end()) != sorted.end())
+      throw nb::value_error("CollisionNarrow: a pair given twice");
+  }
+
   // row += sign n . v(p) over the columns that move `joint` (the universe: none)
   void add_row(double *row, const Data &data, Eigen::Index joint, const Eigen::Vector3d &p,
                const Eigen::Vector3d &n, double sign) const {
@@ -2332,9 +2362,12 @@ class CollisionNarrow {
   }
 
   // ||R - R0|| (spectral norm: 2 sin(theta / 2) for the angle theta between them), which
-  // bounds how far a point at unit distance from the centre of rotation moves
+  // bounds how far a point at unit distance from the centre of rotation moves: the
+  // Frobenius norm over sqrt(2), exact for a rotation. (Not sqrt(3 - tr(R^T R0)), the same
+  // in exact arithmetic: its cancellation reads rotations below ~3e-8 rad as 0, and the
+  // odometers add up such steps.)
   static double turned(const Eigen::Matrix3d &R, const Eigen::Matrix3d &R0) {
-    return std::sqrt(std::max(0.0, 3.0 - (R.array() * R0.array()).sum()));
+    return (R - R0).norm() * M_SQRT1_2;
   }
 
   // how far any point of a geometry (extent e) moved from M0 to M: its centre's move plus its

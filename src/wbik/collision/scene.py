@@ -18,6 +18,7 @@ The robot geometry is always a; an obstacle is always b.
 
 from __future__ import annotations
 
+import numbers
 import os
 from dataclasses import dataclass
 
@@ -96,11 +97,14 @@ class CollisionScene:
         if not (np.isfinite(influence_distance) and influence_distance > safety_distance):
             raise WbikError(f"influence_distance ({influence_distance} m) must be greater than "
                             f"safety_distance ({safety_distance} m)")
-        if threads is None:
-            threads = min(DEFAULT_THREADS, os.cpu_count() or 1)
-        elif isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+        if threads is None:  # (the cores this process may run on)
+            cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") \
+                else os.cpu_count() or 1
+            threads = min(DEFAULT_THREADS, cores)
+        elif isinstance(threads, bool) or not isinstance(threads, numbers.Integral) \
+                or threads < 1:
             raise WbikError(f"threads must be an integer >= 1, got {threads!r}")
-        self.threads = threads
+        self.threads = int(threads)
         self.robot, self.model = robot, robot.model
         self.safety_distance, self.influence_distance = safety_distance, influence_distance
         self.exact_meshes = exact_meshes
@@ -169,7 +173,7 @@ class CollisionScene:
         self._compiled = None if not kernel.active() else kernel.compiled.CollisionNarrow(
             self.model, geometry, self.geometry_data, self._joint_a.tolist(),
             self._joint_b.tolist(), broad=self._broad, unbounded=self._unbounded,
-            every_pair=len(pairs) <= EVERY_PAIR_LIMIT, threads=threads)
+            every_pair=len(pairs) <= EVERY_PAIR_LIMIT, threads=self.threads)
         self._cache_key = None
         self._last: Distances | None = None
         self._pending = None  # the kernel object holding the last distances, read on demand
