@@ -82,8 +82,9 @@ class CollisionScene:
         link carrying it (for a world obstacle: not on a link fixed to the world, which
         could not move away).
     threads: how many threads the compiled kernel runs Coal's queries on (default
-        ``DEFAULT_THREADS``, at most the machine's cores; 1: the calling thread alone). The
-        results do not depend on it; the Python path runs on the calling thread.
+        ``DEFAULT_THREADS``, at most the cores this process may run on; 1: the calling
+        thread alone). The results do not depend on it; the Python path runs on the calling
+        thread.
     """
 
     def __init__(self, robot: Robot, obstacles: list[Obstacle] = (), *,
