@@ -11,6 +11,8 @@ ratio wbik / peer of the medians (per round and pooled) is what to read on a noi
     .venv/bin/python scripts/bench_tick.py --collisions          # collision scenarios vs Pink
     .venv/bin/python scripts/bench_tick.py --collisions --every-candidate --no-pink
         # ... and the kernel without temporal coherence (Coal on every candidate)
+    .venv/bin/python scripts/bench_tick.py talos_self --collisions --period 0.01 --no-pink
+        # ... a tick every 10 ms, as a control loop runs them (not back to back)
 
     .venv/bin/python scripts/bench_tick.py talos talos_contacts  # hard contacts vs weighted feet
     .venv/bin/python scripts/bench_tick.py --python-path         # compiled kernel vs Python path
@@ -249,15 +251,20 @@ class WbikCollisionTick:
                    for task, _ in self.hands) / len(self.hands)
 
 
-def time_ticks_checked(bench, ticks: int, warmup: int, checker) -> tuple:
-    """time_ticks, plus the minimum pair distance (checker, after each tick, untimed)."""
+def time_ticks_checked(bench, ticks: int, warmup: int, checker, period: float = 0.0) -> tuple:
+    """time_ticks, plus the minimum pair distance (checker, after each tick, untimed).
+    period > 0: each timed tick starts `period` seconds after the last, as in a control
+    loop (the wait untimed); 0: back to back."""
     bench.reset()
     for k in range(warmup):
         bench.tick(k)
     times, errors, dmin = np.empty(ticks), np.empty(ticks), np.empty(ticks)
     pair = None
     clock = time.perf_counter
+    start = clock()
     for i in range(ticks):
+        if period > 0:
+            time.sleep(max(0.0, start + period - clock()))
         start = clock()
         errors[i] = bench.tick(warmup + i)
         times[i] = clock() - start
@@ -439,7 +446,8 @@ def run_collisions(args) -> None:
             order = list(benches) if r % 2 == 0 else list(reversed(benches))
             for key in order:
                 times, errors, dmin, pair = time_ticks_checked(benches[key], ticks,
-                                                               args.warmup, checker)
+                                                               args.warmup, checker,
+                                                               args.period)
                 pooled[key].append(times)
                 errs[key].append(errors)
                 medians[key].append(np.median(times))
@@ -447,7 +455,8 @@ def run_collisions(args) -> None:
                     dmins[key] = (float(dmin.min()), pair)
         print(f"\n{name} (robot {sc.robot}, nv {benches['wbik+coll'].robot.nv}, dt {sc.dt}): "
               f"{len(pairs)} pairs ({n_self} self, {len(pairs) - n_self} obstacle), "
-              f"{args.rounds} rounds x {ticks} ticks after {args.warmup} warm-up; backend "
+              f"{args.rounds} rounds x {ticks} ticks after {args.warmup} warm-up"
+              f"{f', one every {1e3 * args.period:g} ms' if args.period > 0 else ''}; backend "
               f"{backend}, Pink solver {args.pink_solver}")
         print(f"  {'side':<18} {'median us':>10} {'p99 us':>9} {'track mm':>9} "
               f"{'min d mm':>9}  closest pair")
@@ -634,12 +643,18 @@ def main() -> None:
     parser.add_argument("--every-candidate", action="store_true",
                         help="with --collisions: also time the compiled kernel without its "
                         "temporal coherence (Coal on every broad-phase candidate)")
+    parser.add_argument("--period", type=float, default=0.0, metavar="SECONDS",
+                        help="with --collisions: start each timed tick this long after the "
+                        "last, as a control loop does (the wait untimed; default 0: back to "
+                        "back)")
     parser.add_argument("--one-thread", action="store_true",
                         help="with --collisions: also time the kernel with Coal's queries on "
                         "the calling thread alone (CollisionScene threads=1)")
     add_placo_options(parser)
     args = parser.parse_args()
     args.ticks_given = args.ticks is not None
+    if not args.period >= 0:
+        parser.error(f"--period must be >= 0 s, got {args.period}")
     if args.collisions:
         args.scenarios = args.names + (args.scenarios or []) or None
         run_collisions(args)

@@ -38,8 +38,8 @@ DEFAULT_INFLUENCE_DISTANCE = 0.05  # m
 # as the broad phase (cheaper than the AABB tree's update and traversal), unless the
 # geometry jumped further than the influence distance since its last pass (docs/kernel.md)
 EVERY_PAIR_LIMIT = 2000
-# The kernel runs a pass's Coal queries on this many threads where the machine has as many
-# cores (the caller and one worker: docs/kernel.md)
+# The kernel runs a pass's Coal queries on this many threads where the process may run on as
+# many cores (the caller and one worker: docs/kernel.md)
 DEFAULT_THREADS = 2
 
 
