@@ -2093,7 +2093,9 @@ class CollisionNarrow {
       most = 0.0;
       for (size_t g = 0; g < n; ++g) {
         const double step = moved(gdata_.oMg[g], seen_[g], extent_[g]);
-        odometer_[g] += step;
+        // rounded up, so the sum bounds the moves however many passes it adds up (rounded
+        // to nearest, a step below half an ulp of a large odometer would vanish)
+        if (step != 0) odometer_[g] = std::nextafter(odometer_[g] + step, INFINITY);  // (NaN too)
         if (!std::isinf(extent_[g].radius)) most = std::max(most, step);
       }
     } else {
