@@ -655,6 +655,8 @@ def main() -> None:
     args.ticks_given = args.ticks is not None
     if not args.period >= 0:
         parser.error(f"--period must be >= 0 s, got {args.period}")
+    if args.period and not args.collisions:
+        parser.error("--period paces the collision scenarios: give --collisions too")
     if args.collisions:
         args.scenarios = args.names + (args.scenarios or []) or None
         run_collisions(args)
