@@ -538,7 +538,8 @@ def test_a_collision_tick_started_from_the_last_active_rows_takes_daqps_steps(mo
     kept where the KKT conditions hold), else start daqp (each level's own, in a hierarchy):
     the panda pushing its hand into a wall, each tick's step (after the step check) equals a
     cold daqp's (the same stack, guess and warm start off) to round-off, in far fewer daqp
-    iterations; the guess decides most weighted ticks, rows held among them."""
+    iterations; the guess decides most weighted ticks, rows held among them, and some of a
+    hierarchy's lower levels."""
     robot = robots("panda")
     monkeypatch.setenv("WBIK_KERNEL", "1")
     wall = wbik.Obstacle("wall", "box", pin.SE3(np.eye(3), np.array([0.52, 0.0, 0.55])),
@@ -567,8 +568,9 @@ def test_a_collision_tick_started_from_the_last_active_rows_takes_daqps_steps(mo
         t.set_target_from_configuration(conf)
     hand.set_target(pin.SE3(hand.target.rotation, hand.target.translation + [0.25, 0, 0]))
     worst, active, guessed_with_rows = 0.0, 0, 0
-    def guessed():  # (the weighted tick's guesses; a hierarchy's levels guess none)
-        return 0 if hierarchical else solvers[True].stack._kernel.guessed
+    def guessed():  # (the ticks or levels the guess decided)
+        return sum(s._kernel.guessed for s in solvers[True].level_stacks) if hierarchical \
+            else solvers[True].stack._kernel.guessed
 
     for _ in range(300):
         before = guessed()
@@ -587,25 +589,34 @@ def test_a_collision_tick_started_from_the_last_active_rows_takes_daqps_steps(mo
     assert iterations[True] < (0.75 if hierarchical else 0.5) * iterations[False], iterations
     if not hierarchical:  # (the guess holding rows: their Schur complement)
         assert guessed_with_rows >= 100, guessed_with_rows
+    else:  # (the posture level's, on the QP the hand level's rows reduce it to: 31 seen)
+        assert guessed() >= 20, guessed()
 
 
 @needs_kernel
-@pytest.mark.parametrize("name", ["ur5", "talos"])
-def test_a_step_in_one_kernel_call_is_solve_then_integrate(monkeypatch, robots, name):
-    """solver.step (solve and integrate in one kernel call, a box-only stack) gives exactly
-    solve then conf.integrate: the same q and kinematics at every tick, the same steps and
-    reports; a failed tick (a NaN posture target) takes the zero step, q unchanged."""
+@pytest.mark.parametrize("name, solver_class", [("ur5", wbik.WeightedSolver),
+                                                ("talos", wbik.WeightedSolver),
+                                                ("ur5", wbik.HierarchicalSolver),
+                                                ("talos", wbik.HierarchicalSolver)])
+def test_a_step_in_one_kernel_call_is_solve_then_integrate(monkeypatch, robots, name,
+                                                           solver_class):
+    """solver.step (solve and integrate in one kernel call, a box-only stack; every level
+    of a hierarchy in that call) gives exactly solve then conf.integrate: the same q and
+    kinematics at every tick, the same steps and reports; a failed tick (a NaN posture
+    target) takes the zero step, q unchanged."""
     robot = robots(name)
     monkeypatch.setenv("WBIK_KERNEL", "1")
     frame = "tool0" if name == "ur5" else "gripper_right_base_link"
     hand = wbik.FrameTask(robot, frame, 10.0, 1.0)
-    tasks = [hand, wbik.PostureTask(robot, 1e-3)]
+    tasks = [hand, wbik.PostureTask(robot, 1e-3, priority=1)]
     runs = []
     for fused in (True, False):
         stack = wbik.Stack(robot.nv, tasks, [wbik.ConfigurationLimit(robot),
                                              wbik.VelocityLimit(robot)])
-        solver, conf = wbik.WeightedSolver(stack), wbik.Configuration(robot)
-        assert solver._one_step is not None and conf._integrate is not None
+        solver, conf = solver_class(stack), wbik.Configuration(robot)
+        assert conf._integrate is not None
+        assert solver._one_step if solver_class is wbik.HierarchicalSolver else \
+            solver._one_step is not None
         for t in tasks:
             t.set_target_from_configuration(conf)
         start, out = hand.target.translation.copy(), []
@@ -625,7 +636,7 @@ def test_a_step_in_one_kernel_call_is_solve_then_integrate(monkeypatch, robots, 
         assert ok and ok2 and status == status2 == "solved"
     broken = wbik.PostureTask(robot, 1e-3)
     stack = wbik.Stack(robot.nv, [hand, broken], [wbik.ConfigurationLimit(robot)])
-    solver, conf = wbik.WeightedSolver(stack), wbik.Configuration(robot)
+    solver, conf = solver_class(stack), wbik.Configuration(robot)
     broken.set_target_from_configuration(conf)
     broken.target[:] = np.nan  # (read at each build: a NaN gradient)
     q0 = conf.q.copy()

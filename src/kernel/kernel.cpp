@@ -50,6 +50,7 @@
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
+#include <cstring>
 #include <exception>
 #include <functional>
 #include <memory>
@@ -418,7 +419,8 @@ class Daqp {
     const auto diagonal = lu_.diagonal().cwiseAbs();
     if (!(diagonal.minCoeff() > rank_tolerance * diagonal.maxCoeff())) return NOT_REDUCED;
     const auto L1T = lu_.topRows(m).triangularView<Eigen::UnitLower>().transpose();
-    Eigen::VectorXd x0 = lu_.topRows(m).triangularView<Eigen::Upper>().transpose().solve(
+    Eigen::VectorXd &x0 = x0_;
+    x0 = lu_.topRows(m).triangularView<Eigen::Upper>().transpose().solve(
         Eigen::Map<const Eigen::VectorXd>(f, m));
     L1T.solveInPlace(x0);
     // x_B = x_0 + W x_N, i.e. x_S = [x_0; 0] + Z x_N with Z = [W; I]: each product with Z
@@ -439,7 +441,9 @@ class Daqp {
     Hr_.bottomLeftCorner(k, nf) = Hr_.topRightCorner(nf, k).transpose();
     Hr_.bottomRightCorner(k, k).noalias() = W_.transpose() * HZ_.topRows(m);
     Hr_.bottomRightCorner(k, k) += HZ_.bottomRows(k);
-    Eigen::VectorXd gr(nr), gS(s);
+    Eigen::VectorXd &gr = gr_, &gS = gS_;
+    gr.resize(nr);
+    gS.resize(s);
     for (Eigen::Index i = 0; i < s; ++i) gS[i] = g[S_[i]];
     for (Eigen::Index i = 0; i < nf; ++i) gr[i] = g[F_[i]];
     gr.head(nf).noalias() += H_FS_.leftCols(m) * x0;
@@ -451,7 +455,8 @@ class Daqp {
     A_.block(m, 0, mc, nf) = Cm(Eigen::all, F_);
     A_.block(m, nf, mc, k) = C_S_.rightCols(k);
     A_.block(m, nf, mc, k).noalias() += C_S_.leftCols(m) * W_;
-    const Eigen::VectorXd Cx0 = C_S_.leftCols(m) * x0;
+    Eigen::VectorXd &Cx0 = Cx0_;
+    Cx0.noalias() = C_S_.leftCols(m) * x0;
     upper_.resize(nr + rows);
     lower_.resize(nr + rows);
     for (Eigen::Index i = 0; i < nf; ++i) {
@@ -570,10 +575,11 @@ class Daqp {
   std::vector<Eigen::Index> S_, F_;
   Eigen::MatrixXd lu_, W_, H_SS_, H_FS_, C_S_, HZ_;
   RowMatrix Hr_, A_;
-  Eigen::VectorXd upper_, lower_, z_;
+  Eigen::VectorXd upper_, lower_, z_, x0_, gr_, gS_, Cx0_;
   std::vector<int> sense_, active_;
   std::vector<double> bounds_upper_, bounds_lower_;  // solve_rows': the box and the rows
   std::vector<int> rows_sense_;
+  friend class Hierarchy;  // (its levels' copies add their iterations to the one it is given)
 };
 
 // A contact's residual to its held pose and its Jacobian (Contact.residual): a surface
@@ -1198,9 +1204,9 @@ class StackKernel : public TaskRows {
   // The step dq's active set under the box [lb, ub] and daqp's last solve's mi inequality
   // rows: the next tick's guess and warm start.
   void remember(const Daqp &daqp, const double *dq, const double *lb, const double *ub,
-                size_t mi, const int64_t *key) {
+                size_t mi, const int64_t *key, bool guessed = false) {
     remember_active(dq, lb, ub);
-    remember_rows(daqp.rows_lam(), mi, key);
+    remember_rows(guessed ? nullptr : daqp.rows_lam(), mi, key);
   }
 
   // The inequality rows (by key) the last solve holds at a bound, from their multipliers
@@ -1307,13 +1313,17 @@ class Hierarchy {
       throw nb::value_error("Hierarchy: buffers of inconsistent shapes");
   }
 
+  Eigen::Index nv() const { return nv_; }
+
   // daqp's exitflag of the last level (> 0: every level solved, steps written), or that of
   // the first level that failed (<= 0; 0 also for a solution that is not finite): the
   // caller then solves the levels in Python (dropping a level, elastic mode).
   //
-  // keys: the rows' keys (ConstraintRows.keys) or None. Each level's daqp starts from the
-  // bounds and rows that level held at the last tick (StackKernel.solve_built's warm start),
-  // unless the levels' guess_active_bounds is off.
+  // keys: the rows' keys (ConstraintRows.keys) or None. Each level first tries the bounds it
+  // held at the last tick (ActiveSetGuess: on its QP when it has no rows, else on the QP its
+  // equalities reduce to, the rows all inactive), then daqp starts from those bounds and the
+  // rows it held (StackKernel.solve_built's warm start); neither when the levels'
+  // guess_active_bounds is off. daqp's iterations add up in `daqp`.
   int solve(nb::handle conf, double dt, Daqp &daqp, nb::object rows_obj, nb::object lower_obj,
             nb::object upper_obj, size_t mi, double rank_tolerance, nb::object keys) {
     const Eigen::Index n = nv_;
@@ -1337,15 +1347,24 @@ class Hierarchy {
       }
     }
     if (box_) box_->write_box(conf);
-    kept_.resize(0, n);
-    Eigen::VectorXd x(n);
+    // each level has its own work buffers and copy of daqp (with its own): their sizes
+    // differ from level to level, and one set would be reallocated at every level
+    if (work_.size() != kernels_.size() ||
+        std::memcmp(&work_[0].daqp.settings_, &daqp.settings_, sizeof(DAQPSettings)) != 0)
+      work_.assign(kernels_.size(), Work{daqp});
+    kept_rows_ = 0;
+    Eigen::VectorXd &x = x_;
+    x.resize(n);
     int flag = 0;
     for (size_t k = 0; k < kernels_.size(); ++k) {
       StackKernel &level = *kernels_[k];
+      Work &w = work_[k];
+      const size_t iterations = w.daqp.iterations_;
       level.build(conf, dt);
       Eigen::Map<const RowMatrix> H(level.H_buf_.data(), n, n);
       Eigen::Map<const Eigen::VectorXd> g(level.g_buf_.data(), n);
-      const Eigen::Index mk = kept_.rows();
+      const Eigen::Index mk = kept_rows_;
+      const auto kept = kept_.topRows(mk);
       // the level's last active set (n bounds, the rows), the levels' rows beyond: none
       const bool known = level.guess_ && level.active_.size() == size_t(n);
       if (known) {
@@ -1354,74 +1373,105 @@ class Hierarchy {
         level.warm_.resize(size_t(n) + m + size_t(mk), 0);
       }
       const int *warm = known ? level.warm_.data() : nullptr;
+      // the last step's active bounds tried first (ActiveSetGuess), as a weighted tick does,
+      // on the level's QP when it has no rows, else on the QP its equalities reduce to
+      const int *active = known ? level.active_.data() : nullptr;
+      ActiveSetGuess *guess = known ? &level.set_guess_ : nullptr;
+      bool guessed = false;
       if (mk == 0) {
-        flag = daqp.solve_rows(H.data(), g.data(), lb_.data(), ub_.data(), rows, lower, upper,
-                               size_t(n), m, mi, rank_tolerance, x.data(), nullptr, nullptr,
-                               nullptr, warm);
+        if (known && m == 0)
+          guessed = guess->solve(H.data(), g.data(), lb_.data(), ub_.data(), active, n, nullptr,
+                                 nullptr, nullptr, 0, x.data());
+        flag = guessed ? 1 :
+            w.daqp.solve_rows(H.data(), g.data(), lb_.data(), ub_.data(), rows, lower, upper,
+                              size_t(n), m, mi, rank_tolerance, x.data(), active, guess,
+                              &guessed, warm);
       } else {
-        f_.noalias() = kept_ * x;  // (x: the level above's solution)
+        w.f.noalias() = kept * x;  // (x: the level above's solution)
         // the rows: the inequalities, the general equalities, then the levels' above
         const size_t mr = m + size_t(mk);
-        R_.resize(Eigen::Index(mr), n);
-        lower_.resize(Eigen::Index(mr));
-        upper_.resize(Eigen::Index(mr));
+        w.R.resize(Eigen::Index(mr), n);
+        w.lower.resize(Eigen::Index(mr));
+        w.upper.resize(Eigen::Index(mr));
         if (m) {
-          R_.topRows(Eigen::Index(m)) = Eigen::Map<const RowMatrix>(rows, Eigen::Index(m), n);
-          lower_.head(Eigen::Index(m)) = Eigen::Map<const Eigen::VectorXd>(lower, Eigen::Index(m));
-          upper_.head(Eigen::Index(m)) = Eigen::Map<const Eigen::VectorXd>(upper, Eigen::Index(m));
+          w.R.topRows(Eigen::Index(m)) = Eigen::Map<const RowMatrix>(rows, Eigen::Index(m), n);
+          w.lower.head(Eigen::Index(m)) = Eigen::Map<const Eigen::VectorXd>(lower, Eigen::Index(m));
+          w.upper.head(Eigen::Index(m)) = Eigen::Map<const Eigen::VectorXd>(upper, Eigen::Index(m));
         }
-        R_.bottomRows(mk) = kept_;
-        lower_.tail(mk) = f_;
-        upper_.tail(mk) = f_;
+        w.R.bottomRows(mk) = kept;
+        w.lower.tail(mk) = w.f;
+        w.upper.tail(mk) = w.f;
         // the rows widened to hold the level above's step x (daqp leaves it slightly
         // outside: HierarchicalSolver._solve_level says why)
         if (m) {
-          Rx_.noalias() = R_.topRows(Eigen::Index(m)) * x;
+          w.Rx.noalias() = w.R.topRows(Eigen::Index(m)) * x;
           for (Eigen::Index i = 0; i < Eigen::Index(m); ++i) {
             const bool equality = i >= Eigen::Index(mi);
-            lower_[i] = equality ? Rx_[i] : std::min(lower_[i], Rx_[i]);
-            upper_[i] = equality ? Rx_[i] : std::max(upper_[i], Rx_[i]);
+            w.lower[i] = equality ? w.Rx[i] : std::min(w.lower[i], w.Rx[i]);
+            w.upper[i] = equality ? w.Rx[i] : std::max(w.upper[i], w.Rx[i]);
           }
         }
         // the equalities eliminated on the level's own H (where the conditioning vanishes),
         // else the conditioned QP (HierarchicalSolver._solve_level, which this mirrors)
-        flag = daqp.reduce(H.data(), g.data(), lb_.data(), ub_.data(), R_.data(), Eigen::Index(mi),
-                           lower_.data(), upper_.data(), R_.data() + mi * size_t(n),
-                           Eigen::Index(mr - mi), lower_.data() + mi, n, rank_tolerance, x.data(),
-                           nullptr, nullptr, nullptr, warm);
+        flag = w.daqp.reduce(H.data(), g.data(), lb_.data(), ub_.data(), w.R.data(),
+                             Eigen::Index(mi), w.lower.data(), w.upper.data(),
+                             w.R.data() + mi * size_t(n), Eigen::Index(mr - mi),
+                             w.lower.data() + mi, n, rank_tolerance, x.data(), active, guess,
+                             &guessed, warm);
         if (flag <= 0 || !std::isfinite(x.sum())) {
+          guessed = false;
           H_ = H;
-          H_.noalias() += conditioning_ * kept_.transpose() * kept_;
+          H_.noalias() += conditioning_ * kept.transpose() * kept;
           g_ = g;
-          g_.noalias() -= conditioning_ * kept_.transpose() * f_;
-          flag = daqp.solve_rows(H_.data(), g_.data(), lb_.data(), ub_.data(), R_.data(),
-                                 lower_.data(), upper_.data(), size_t(n), mr, mi, rank_tolerance,
-                                 x.data(), nullptr, nullptr, nullptr, warm);
+          g_.noalias() -= conditioning_ * kept.transpose() * w.f;
+          flag = w.daqp.solve_rows(H_.data(), g_.data(), lb_.data(), ub_.data(), w.R.data(),
+                                   w.lower.data(), w.upper.data(), size_t(n), mr, mi,
+                                   rank_tolerance, x.data(), nullptr, nullptr, nullptr, warm);
         }
       }
+      daqp.iterations_ += w.daqp.iterations_ - iterations;
       if (flag <= 0) return flag;
       if (!std::isfinite(x.sum())) return 0;
-      level.remember(daqp, x.data(), lb_.data(), ub_.data(), mi, key);
+      level.guessed_ += guessed;
+      level.remember(w.daqp, x.data(), lb_.data(), ub_.data(), mi, key, guessed);
       Eigen::Map<Eigen::VectorXd>(steps_.data() + k * size_t(n), n) = x;
       if (k + 1 < kernels_.size()) keep(level, diagonal_[k]);
     }
     return flag;
   }
 
+  // The last level's step clipped into the box, into dq (nv values): false when it is not
+  // finite.
+  bool clipped_step(double *dq) const {
+    return clip_into(steps_.data() + (kernels_.size() - 1) * size_t(nv_), lb_.data(),
+                     ub_.data(), dq, size_t(nv_));
+  }
+
+  int last_flag_ = 0;  // solve's flag in the last step (hierarchy_step)
+
  private:
-  // kept_ gains the level's dense rows and its diagonal rows, the zero rows left out.
+  // The kept rows (kept_'s first kept_rows_) gain the level's dense rows and its diagonal
+  // rows, the zero rows left out.
   void keep(const StackKernel &level, const RowMatrix &diagonal) {
     const Eigen::Map<const RowMatrix> A(level.A_buf_.data(), level.m_, nv_);
-    Eigen::Index r = kept_.rows();
-    kept_.conservativeResize(r + A.rows() + diagonal.rows(), nv_);
+    Eigen::Index &r = kept_rows_;
+    if (kept_.rows() < r + A.rows() + diagonal.rows())  // (grown once: then kept as it is)
+      kept_.conservativeResize(r + A.rows() + diagonal.rows(), nv_);
     auto append = [&](const auto &M) {
       for (Eigen::Index i = 0; i < M.rows(); ++i)
         if ((M.row(i).array() != 0.0).any()) kept_.row(r++) = M.row(i);
     };
     append(A);
     append(diagonal);
-    kept_.conservativeResize(r, nv_);
   }
+
+  // a level's work: its rows (the general rows, then those of the levels above), their
+  // bounds, and its copy of daqp
+  struct Work {
+    Daqp daqp;
+    RowMatrix R;
+    Eigen::VectorXd f, lower, upper, Rx;
+  };
 
   std::vector<nb::object> levels_;  // (kept alive)
   std::vector<StackKernel *> kernels_;
@@ -1431,8 +1481,10 @@ class Hierarchy {
   nb::object box_obj_;  // (kept alive)
   StackKernel *box_;
   Eigen::Index nv_;
-  RowMatrix kept_, H_, R_;
-  Eigen::VectorXd g_, f_, lower_, upper_, Rx_;
+  std::vector<Work> work_;
+  RowMatrix kept_, H_;  // the levels' rows kept (the first kept_rows_), the conditioned H
+  Eigen::Index kept_rows_ = 0;
+  Eigen::VectorXd g_, x_;
 };
 
 // q (+) v on the manifold, each limited joint kept no further outside its range than it was
@@ -1494,6 +1546,22 @@ nb::object stack_step(StackKernel &kernel, nb::handle conf, double dt, Daqp &daq
                       Integrator &integrate) {
   kernel.last_flag_ = kernel.solve(conf, dt, daqp, dq);
   if (kernel.last_flag_ <= 0) return nb::none();
+  return integrate.take(nb::cast<Values>(conf.attr("q")), dq.data());
+}
+
+// Hierarchy.step: solve() for a stack without general rows and, when every level solved,
+// the last level's step clipped into the box (into dq) taken by the Configuration's
+// Integrator: the new q, or None when there is none (last_flag: solve's flag, <= 0) or when q
+// (+) dq is not finite (last_flag > 0, dq written).
+nb::object hierarchy_step(Hierarchy &hierarchy, nb::handle conf, double dt, Daqp &daqp,
+                          double rank_tolerance, Buffer dq, Integrator &integrate) {
+  if (dq.size() != size_t(hierarchy.nv()))
+    throw nb::value_error("Hierarchy.step: dq of the wrong size");
+  int &flag = hierarchy.last_flag_;
+  flag = hierarchy.solve(conf, dt, daqp, nb::none(), nb::none(), nb::none(), 0, rank_tolerance,
+                         nb::none());
+  if (flag > 0 && !hierarchy.clipped_step(dq.data())) flag = 0;
+  if (flag <= 0) return nb::none();
   return integrate.take(nb::cast<Values>(conf.attr("q")), dq.data());
 }
 
@@ -2657,7 +2725,10 @@ NB_MODULE(_kernel, m) {
            nb::arg("steps"), nb::arg("conditioning"), nb::arg("box").none())
       .def("solve", &Hierarchy::solve, nb::arg("conf"), nb::arg("dt"), nb::arg("daqp"),
            nb::arg("rows").none(), nb::arg("lower").none(), nb::arg("upper").none(),
-           nb::arg("mi"), nb::arg("rank_tolerance"), nb::arg("keys") = nb::none());
+           nb::arg("mi"), nb::arg("rank_tolerance"), nb::arg("keys") = nb::none())
+      .def("step", &hierarchy_step, nb::arg("conf"), nb::arg("dt"), nb::arg("daqp"),
+           nb::arg("rank_tolerance"), nb::arg("dq"), nb::arg("integrate"))
+      .def_ro("last_flag", &Hierarchy::last_flag_);
   nb::class_<Integrator>(m, "Integrator")
       .def(nb::init<nb::object, nb::object, std::vector<Eigen::Index>, Values, Values,
                     std::vector<Eigen::Index>>(),

@@ -90,6 +90,8 @@ class HierarchicalSolver:
                 [s._kernel for s in self.level_stacks],
                 [s._diagonal_rows for s in self.level_stacks], self._lb, self._ub,
                 self._steps, EQUALITY_CONDITIONING, self._box)
+        # ... and takes the step in that call too (step), when the stack has no general rows
+        self._one_step = self._compiled is not None and not stack.has_rows
 
     def _solve_level(self, qp, rows, E, dq):
         """(step, relaxed rows) of the level QP under the box, the constraint rows and
@@ -151,9 +153,9 @@ class HierarchicalSolver:
                 kept.append(A[np.any(A != 0, axis=1)])  # zero rows (weight 0) constrain nothing
         return dq, relaxed
 
-    def _solve_compiled(self, conf, dt, rows) -> bool:
-        """Every level solved in one kernel call (``_steps``, ``_trace``); False if one
-        failed, for the Python levels to solve it again (dropping a level, elastic mode)."""
+    def _ready_compiled(self, conf, dt) -> None:
+        """Before a kernel call that solves the levels: conf's robot checked, the box
+        written (or the rate box the kernel writes it from, for this dt)."""
         for level in self.level_stacks:
             if conf.robot is not level._robot:
                 level.check_robot(conf.robot)
@@ -163,6 +165,11 @@ class HierarchicalSolver:
             stack.bounds(conf, dt, self._lb, self._ub)
         elif dt != stack._rate_dt:  # (the kernel writes the box from the rate box)
             stack._rates(conf, dt)
+
+    def _solve_compiled(self, conf, dt, rows) -> bool:
+        """Every level solved in one kernel call (``_steps``, ``_trace``); False if one
+        failed, for the Python levels to solve it again (dropping a level, elastic mode)."""
+        self._ready_compiled(conf, dt)
         stacked = (None, None, None) if rows is None else rows.stacked
         flag = self._compiled.solve(conf, dt, self._daqp, *stacked,
                                     0 if rows is None else len(rows.C), RANK_TOLERANCE,
@@ -172,14 +179,24 @@ class HierarchicalSolver:
         self._trace = None  # (levels() reads the steps)
         return True
 
-    def solve(self, conf: Configuration, dt: float) -> np.ndarray:
+    def _checked(self, dt: float) -> None:
         if dt is not self._dt:  # (the same float object every tick: checked once)
             check_dt(dt)
             self._dt = dt
+
+    def solve(self, conf: Configuration, dt: float) -> np.ndarray:
+        self._checked(dt)
         t0 = time.perf_counter()
         rows = self.stack.constraint_rows(conf, dt)
+        solved = self._compiled is not None and self._solve_compiled(conf, dt, rows)
+        return self._finish(conf, dt, rows, solved, t0)
+
+    def _finish(self, conf, dt, rows, solved: bool, t0: float) -> np.ndarray:
+        """The tick from the kernel's outcome on (solved: every level's step in
+        ``_steps``; else the levels are solved here): the clip, the report, the step
+        check; the step returned (a copy)."""
         report = self.report
-        if self._compiled is not None and self._solve_compiled(conf, dt, rows):
+        if solved:
             dq, relaxed = self._steps[-1], {}
         else:
             if self._compiled is None:  # (else the box is written already)
@@ -199,7 +216,32 @@ class HierarchicalSolver:
         report.solve_time = time.perf_counter() - t0
         return self._dq.copy()
 
-    step = solve_then_integrate
+    def step(self, conf: Configuration, dt: float) -> np.ndarray:
+        """Solve one tick and take its step: ``conf.integrate(self.solve(conf, dt))``, the
+        step dq returned. On the kernel path, a stack without general rows solves every
+        level and integrates in one kernel call (``report.solve_time`` then includes the
+        integration)."""
+        if not self._one_step or conf._integrate is None:
+            return solve_then_integrate(self, conf, dt)
+        self._checked(dt)
+        t0 = time.perf_counter()
+        self._ready_compiled(conf, dt)
+        dq = np.empty(self.stack.nv)
+        q = self._compiled.step(conf, dt, self._daqp, RANK_TOLERANCE, dq, conf._integrate)
+        if q is None:  # a level failed (solved here, as solve does), or q (+) dq is not finite
+            solved = self._compiled.last_flag > 0
+            if solved:
+                self._trace = None
+            dq = self._finish(conf, dt, None, solved, t0)
+            conf.integrate(dq)  # (a step that is not finite: WbikError, as solve's would)
+            return dq
+        self._trace = None  # (levels() reads the steps)
+        report = self.report
+        report.relaxed, report.ok, report.status = {}, True, "solved"
+        self._dq = dq
+        report.solve_time = time.perf_counter() - t0
+        conf.integrated_to(q)
+        return dq.copy()
 
     def levels(self) -> list[LevelReport]:
         """Per level of the last solve: residual at the returned step, bounds active at the
