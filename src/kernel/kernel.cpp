@@ -1347,8 +1347,8 @@ class Hierarchy {
       }
     }
     if (box_) box_->write_box(conf);
-    // each level has its own work buffers and copy of daqp (with its own): their sizes
-    // differ from level to level, and one set would be reallocated at every level
+    // each level has its own work buffers and its own copy of daqp (whose buffers then keep
+    // that level's sizes: shared, they would be reallocated at every level of every tick)
     if (work_.size() != kernels_.size() ||
         std::memcmp(&work_[0].daqp.settings_, &daqp.settings_, sizeof(DAQPSettings)) != 0)
       work_.assign(kernels_.size(), Work{daqp});
