@@ -390,11 +390,13 @@ class Daqp {
   // which first tries them on the reduced QP (its rows all inactive; `guessed` says whether it
   // held).
   // warm: solve_rows' (its n bounds, then the mc rows of C), daqp's start on the reduced QP.
+  // diagonal_H: H is diagonal (a level of diagonal tasks alone).
   int reduce(const double *H, const double *g, const double *lbv, const double *ubv,
              const double *C, Eigen::Index mc, const double *lv, const double *uv,
              const double *E, Eigen::Index m, const double *f, Eigen::Index n,
              double rank_tolerance, double *x, const int *active = nullptr,
-             ActiveSetGuess *guess = nullptr, bool *guessed = nullptr, const int *warm = nullptr) {
+             ActiveSetGuess *guess = nullptr, bool *guessed = nullptr, const int *warm = nullptr,
+             bool diagonal_H = false) {
     Eigen::Map<const RowMatrix> Hm(H, n, n), Em(E, m, n), Cm(C, mc, n);
     S_.clear();
     F_.clear();
@@ -428,26 +430,37 @@ class Daqp {
     // levels, s = 38, m = 15 or 27)
     W_ = -lu_.bottomRows(k).transpose();
     L1T.solveInPlace(W_);
-    H_SS_ = Hm(S_, S_);
-    H_FS_ = Hm(F_, S_);
     C_S_ = Cm(Eigen::all, S_);
     const Eigen::Index nr = nf + k, rows = m + mc;
-    HZ_.noalias() = H_SS_.leftCols(m) * W_;  // H_SS Z
-    HZ_ += H_SS_.rightCols(k);
     Hr_.resize(nr, nr);
-    Hr_.topLeftCorner(nf, nf) = Hm(F_, F_);
-    Hr_.topRightCorner(nf, k).noalias() = H_FS_.leftCols(m) * W_;
-    Hr_.topRightCorner(nf, k) += H_FS_.rightCols(k);
-    Hr_.bottomLeftCorner(k, nf) = Hr_.topRightCorner(nf, k).transpose();
-    Hr_.bottomRightCorner(k, k).noalias() = W_.transpose() * HZ_.topRows(m);
-    Hr_.bottomRightCorner(k, k) += HZ_.bottomRows(k);
     Eigen::VectorXd &gr = gr_, &gS = gS_;
     gr.resize(nr);
     gS.resize(s);
     for (Eigen::Index i = 0; i < s; ++i) gS[i] = g[S_[i]];
     for (Eigen::Index i = 0; i < nf; ++i) gr[i] = g[F_[i]];
-    gr.head(nf).noalias() += H_FS_.leftCols(m) * x0;
-    gS.noalias() += H_SS_.leftCols(m) * x0;
+    if (diagonal_H) {  // (a posture level's: the products with H are scalings)
+      d_S_.resize(s);
+      for (Eigen::Index i = 0; i < s; ++i) d_S_[i] = Hm(S_[i], S_[i]);
+      Hr_.setZero();
+      for (Eigen::Index i = 0; i < nf; ++i) Hr_(i, i) = Hm(F_[i], F_[i]);
+      HZ_.noalias() = d_S_.head(m).asDiagonal() * W_;  // H_BB W
+      Hr_.bottomRightCorner(k, k).noalias() = W_.transpose() * HZ_;
+      Hr_.bottomRightCorner(k, k).diagonal() += d_S_.tail(k);
+      gS.head(m) += d_S_.head(m).cwiseProduct(x0);
+    } else {
+      H_SS_ = Hm(S_, S_);
+      H_FS_ = Hm(F_, S_);
+      HZ_.noalias() = H_SS_.leftCols(m) * W_;  // H_SS Z
+      HZ_ += H_SS_.rightCols(k);
+      Hr_.topLeftCorner(nf, nf) = Hm(F_, F_);
+      Hr_.topRightCorner(nf, k).noalias() = H_FS_.leftCols(m) * W_;
+      Hr_.topRightCorner(nf, k) += H_FS_.rightCols(k);
+      Hr_.bottomLeftCorner(k, nf) = Hr_.topRightCorner(nf, k).transpose();
+      Hr_.bottomRightCorner(k, k).noalias() = W_.transpose() * HZ_.topRows(m);
+      Hr_.bottomRightCorner(k, k) += HZ_.bottomRows(k);
+      gr.head(nf).noalias() += H_FS_.leftCols(m) * x0;
+      gS.noalias() += H_SS_.leftCols(m) * x0;
+    }
     gr.tail(k) = gS.tail(k);
     gr.tail(k).noalias() += W_.transpose() * gS.head(m);
     A_.setZero(rows, nr);
@@ -575,7 +588,7 @@ class Daqp {
   std::vector<Eigen::Index> S_, F_;
   Eigen::MatrixXd lu_, W_, H_SS_, H_FS_, C_S_, HZ_;
   RowMatrix Hr_, A_;
-  Eigen::VectorXd upper_, lower_, z_, x0_, gr_, gS_, Cx0_;
+  Eigen::VectorXd upper_, lower_, z_, x0_, gr_, gS_, Cx0_, d_S_;
   std::vector<int> sense_, active_;
   std::vector<double> bounds_upper_, bounds_lower_;  // solve_rows': the box and the rows
   std::vector<int> rows_sense_;
@@ -1417,7 +1430,7 @@ class Hierarchy {
                              Eigen::Index(mi), w.lower.data(), w.upper.data(),
                              w.R.data() + mi * size_t(n), Eigen::Index(mr - mi),
                              w.lower.data() + mi, n, rank_tolerance, x.data(), active, guess,
-                             &guessed, warm);
+                             &guessed, warm, level.m_ == 0);
         if (flag <= 0 || !std::isfinite(x.sum())) {
           guessed = false;
           H_ = H;
