@@ -625,6 +625,9 @@ def test_a_step_in_one_kernel_call_is_solve_then_integrate(monkeypatch, robots, 
                                     start + min(1.0, k / 30) * np.array([0.3, -0.3, 0.2])))
             if fused:
                 dq = solver.step(conf, 0.01)
+                # (the step taken in the kernel, not by the fallback to solve then integrate)
+                assert (solver._compiled if solver_class is wbik.HierarchicalSolver else
+                        stack._kernel).last_flag > 0
             else:
                 dq = solver.solve(conf, 0.01)
                 conf.integrate(dq)
