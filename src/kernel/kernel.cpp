@@ -1217,9 +1217,9 @@ class StackKernel : public TaskRows {
   // The step dq's active set under the box [lb, ub] and daqp's last solve's mi inequality
   // rows: the next tick's guess and warm start.
   void remember(const Daqp &daqp, const double *dq, const double *lb, const double *ub,
-                size_t mi, const int64_t *key, bool guessed = false) {
+                size_t mi, const int64_t *key) {
     remember_active(dq, lb, ub);
-    remember_rows(guessed ? nullptr : daqp.rows_lam(), mi, key);
+    remember_rows(daqp.rows_lam(), mi, key);
   }
 
   // The inequality rows (by key) the last solve holds at a bound, from their multipliers
@@ -1446,7 +1446,9 @@ class Hierarchy {
       if (flag <= 0) return flag;
       if (!std::isfinite(x.sum())) return 0;
       level.guessed_ += guessed;
-      level.remember(w.daqp, x.data(), lb_.data(), ub_.data(), mi, key, guessed);
+      // (a guess that decided holds no row: rows_lam() is null after one in reduce, and the
+      // level's own guess runs only without rows, mi = 0)
+      level.remember(w.daqp, x.data(), lb_.data(), ub_.data(), mi, key);
       Eigen::Map<Eigen::VectorXd>(steps_.data() + k * size_t(n), n) = x;
       if (k + 1 < kernels_.size()) keep(level, diagonal_[k]);
     }
