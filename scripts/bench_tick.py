@@ -317,11 +317,11 @@ def cost_split(name: str, backend: str, ticks: int, warmup: int) -> dict:
     tick0, narrow0 = kernel.seconds, narrow.seconds
     counts = []
     total = _run_ticks(bench, ticks, warmup, lambda: counts.append(
-        (narrow.candidates, narrow.skipped, narrow.tested, len(scene.last))))
+        (narrow.candidates, narrow.skipped, narrow.tested, len(scene.last), narrow.at_risk)))
     tick = [b - a for a, b in zip(tick0, kernel.seconds)]
     phases = [b - a for a, b in zip(narrow0, narrow.seconds)]
     us = lambda s: 1e6 * s / ticks  # noqa: E731
-    candidates, skipped, tested, found = np.mean(counts, axis=0)
+    candidates, skipped, tested, found, at_risk = np.mean(counts, axis=0)
     return {
         "tick": us(total),
         "kernel's one call": us(sum(tick)),
@@ -337,6 +337,7 @@ def cost_split(name: str, backend: str, ticks: int, warmup: int) -> dict:
         "  left out by coherence": skipped,
         "  left out by Coal's margin test": tested,
         "pairs within d_i per tick (mean)": found,
+        "  step check's pairs beyond the near ones": at_risk,
     }
 
 

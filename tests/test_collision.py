@@ -427,6 +427,73 @@ def test_gain_that_could_jump_the_safety_distance_in_one_tick_is_refused(tmp_pat
     assert res.returncode == 2 and "could cross the safety distance" in res.stderr, res.stderr
 
 
+def long_steps(robot, tasks, scene, dt, gain, ticks, solver):
+    """The configurations of a run of these tasks under the limits (and collision avoidance
+    with this scene and gain, when scene is not None), one per tick, the start included."""
+    constraints = [wbik.ConfigurationLimit(robot), wbik.VelocityLimit(robot)]
+    if scene is not None:
+        constraints.append(wbik.CollisionAvoidance(scene, gain))
+    solver = solver(wbik.Stack(robot.nv, tasks, constraints))
+    conf = wbik.Configuration(robot)
+    qs = [conf.q.copy()]
+    for _ in range(ticks):
+        solver.step(conf, dt)
+        assert solver.report.ok, solver.report.status
+        qs.append(conf.q.copy())
+    return np.array(qs)
+
+
+@pytest.mark.parametrize("solver", [wbik.WeightedSolver, wbik.HierarchicalSolver])
+def test_a_long_step_never_carries_a_pair_from_out_of_range_through_the_safety_distance(
+        robots, solver):
+    """At 10 Hz the panda's hand moves ~10 cm a tick: from beyond the influence distance it
+    could cross a thin wall within one tick, with no row to stop it. The step check must see
+    every pair a step may bring below d_s, not only those near it at the start."""
+    robot = robots("panda")
+    hand_id = robot.frame_id("panda_hand")
+    start = wbik.Configuration(robot).frame_pose(hand_id).translation.copy()
+    wall = (coal.Box(0.6, 0.01, 0.6), pin.SE3(np.eye(3), start + [0.0, 0.25, 0.0]))
+    dt, gain = 0.1, 0.3  # (gain x dt within the rows' span: the check_dt guard passes)
+
+    def run(avoid):
+        hand = wbik.FrameTask(robot, "panda_hand", 1.0, 0.0, gain=1.0)
+        hand.set_target(pin.SE3(np.eye(3), start + [0.0, 0.5, 0.0]))  # behind the wall
+        posture = wbik.PostureTask(robot, 1e-3)
+        posture.set_target_from_configuration(wbik.Configuration(robot))
+        scene = wbik.CollisionScene(robot, [wbik.Obstacle("wall", "box", wall[1],
+                                                          size=[0.6, 0.01, 0.6])],
+                                    self_collision=False) if avoid else None
+        qs = long_steps(robot, [hand, posture], scene, dt, gain, 30, solver)
+        return qs, distances_to(robot, qs, wall[0], [wall[1]] * len(qs))
+
+    qs, d = run(avoid=True)
+    assert d[0] > 0.05 and d.min() >= 0.01 - TOLERANCE, d.min()
+    assert d[-1] < 0.01 + 0.005  # pressed against the wall, not held back by the check
+    assert max(robot.limit_violation(q) for q in qs) == 0.0
+    _, free = run(avoid=False)
+    assert free.min() < 0  # the twin goes through the wall
+
+
+def test_a_long_step_never_carries_a_self_collision_pair_through_the_safety_distance(robots):
+    """example-robot-data's quadruped gives its joints velocity limits of 1000 rad/s and
+    more: a posture task alone swings a leg through the base within a tick. Every enabled
+    pair, recomputed with plain Pinocchio, stays above d_s; the twin without the constraint
+    crosses it."""
+    robot = robots("quadruped")
+    scene = wbik.CollisionScene(robot, [], self_collision=True)
+    pairs = scene.pair_names
+
+    def run(avoid):
+        posture = wbik.PostureTask(robot, 1e-3)
+        posture.set_target(robot.random_configuration(np.random.default_rng(0)))
+        qs = long_steps(robot, [posture], scene if avoid else None, 0.01, 1.0, 30,
+                        wbik.WeightedSolver)
+        return self_distances(robot, qs, pairs).min()
+
+    assert run(avoid=True) >= scene.safety_distance - TOLERANCE
+    assert run(avoid=False) < 0
+
+
 def test_soft_collision_cost_keeps_the_hand_off_the_wall(tmp_path):
     """hard: false and a collision task: a cost instead of the rows; it still keeps the hand
     clearly farther from the wall than the run without it."""

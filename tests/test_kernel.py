@@ -962,7 +962,7 @@ def test_a_forked_process_runs_the_coal_queries_alone(monkeypatch, robots):
         narrow(conf.data, [4, 2, 4], 0.05)
     with pytest.raises(ValueError, match="a pair given twice"):
         narrow.limit_step(q, np.zeros(robot.nv), np.array([3, 3]), np.array([0.01, 0.01]),
-                          0.02, 0.009)
+                          0.02, 0.009, 0.05)
 
 
 @needs_kernel

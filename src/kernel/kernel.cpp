@@ -2288,6 +2288,8 @@ class CollisionNarrow {
   size_t candidates() const { return candidates_seen_; }
   // pairs the last limit_step checked (0: it left the geometry placements as they were)
   size_t checked() const { return checked_.size(); }
+  // of which those beyond the near ones (pairs its step may have brought below the floor)
+  size_t at_risk() const { return at_risk_; }
 
   // The signed distance of each pair (indices of the geometry model's pairs), whatever it is,
   // at `data`'s kinematics: the geometry placements updated first. A new array.
@@ -2302,61 +2304,80 @@ class CollisionNarrow {
   }
 
   // CollisionAvoidance.limit_step's rule (which see) in one call, over the pairs (indices) at
-  // distances d at q: those below `near` are checked, each against its floor min(d, floor).
-  // The fraction f of the step dq from q such that q (+) f dq keeps each checked pair above its
-  // floor: 1 when the full step does (or none is checked), else the fraction at which the
-  // worst pair's interpolated distance meets its floor, less a tenth, if that holds, else 0.
-  // The trial configurations' kinematics go into the kernel's own Data; the geometry
-  // placements are left at the last trial, as pair_distances leaves them (Coal's results
-  // too, for the pairs the trial computed: one that provably holds is not computed).
+  // distances d at q, every other pair at least `beyond` apart there: those below `near` are
+  // checked, each against its floor min(d, floor), and so is any other pair the step may
+  // bring below `floor` (see add_at_risk). The fraction f of the step dq from q such that
+  // q (+) f dq keeps each checked pair above its floor: 1 when the full step does (or none is
+  // checked), else the fraction at which the worst pair's interpolated distance meets its
+  // floor, less a tenth, if that holds, else 0. The trial configurations' kinematics go into
+  // the kernel's own Data; the geometry placements are left at the last trial when a pair was
+  // checked, as pair_distances leaves them (Coal's results too, for the pairs the trial
+  // computed: one that provably holds is not computed), else put back as they were.
   double limit_step(Values q, Values dq, Indices all_pairs, Values d, double near,
-                    double floor) {
+                    double floor, double beyond) {
     if (q.size() != size_t(model_.nq) || dq.size() != size_t(model_.nv) ||
         d.size() != all_pairs.size())
       throw nb::value_error("CollisionNarrow.limit_step: arrays of inconsistent sizes");
     checked_pairs(all_pairs.data(), all_pairs.size());
-    return limit(q.data(), dq.data(), all_pairs.data(), d.data(), d.size(), near, floor);
+    return limit(q.data(), dq.data(), all_pairs.data(), d.data(), d.size(), near, floor,
+                 beyond);
   }
 
   // limit_step on raw values: q (nq), dq (nv), `count` pairs (valid indices) and distances
   double limit(const double *q, const double *dq, const Eigen::Index *all_pairs,
-               const double *d, size_t count, double near, double floor) {
-    std::vector<Eigen::Index> &pairs = checked_;
+               const double *d, size_t count, double near, double floor, double beyond) {
+    checked_.clear();
     start_.clear();
     floor_at_.clear();
-    pairs.clear();
+    at_risk_ = 0;
     for (size_t i = 0; i < count; ++i)
       if (d[i] < near) {
-        pairs.push_back(all_pairs[i]);
+        checked_.push_back(all_pairs[i]);
         start_.push_back(d[i]);
         floor_at_.push_back(std::min(d[i], floor));
       }
-    const size_t n = pairs.size();
-    if (n == 0) return 1.0;
-    const double *d0 = start_.data(), *low = floor_at_.data();
-    end_.resize(n);
-    distances_at(q, dq, 1.0, pairs, low);
+    const Given given{all_pairs, d, count, near, floor, beyond};
+    at_q_ = gdata_.oMg;  // (the trials move them)
+    place_trial(q, dq, 1.0);
+    add_at_risk(given);
+    const size_t n = checked_.size();
+    if (n == 0) {
+      gdata_.oMg = at_q_;  // no trial left in them
+      return 1.0;
+    }
+    query_checked();
     bool holds = true;
     double fraction = INFINITY;
     for (size_t i = 0; i < n; ++i) {
-      if (!(end_[i] >= low[i])) holds = false;
-      if (end_[i] < low[i]) fraction = std::min(fraction, (d0[i] - low[i]) / (d0[i] - end_[i]));
+      const double d0 = start_[i], low = floor_at_[i];
+      if (!(end_[i] >= low)) holds = false;
+      if (end_[i] < low) fraction = std::min(fraction, (d0 - low) / (d0 - end_[i]));
     }
     if (holds) return 1.0;
     fraction = 0.9 * fraction;  // (no falling pair, only NaN distances: infinity, refused below)
     if (fraction > 0 && std::isfinite(fraction)) {
-      distances_at(q, dq, fraction, pairs, low);
-      for (size_t i = 0; i < n; ++i)
-        if (!(end_[i] >= low[i])) return 0.0;
+      place_trial(q, dq, fraction);
+      add_at_risk(given);  // (the pairs at risk on this shorter step, besides those above)
+      query_checked();
+      for (size_t i = 0; i < checked_.size(); ++i)
+        if (!(end_[i] >= floor_at_[i])) return 0.0;
       return fraction;
     }
     return 0.0;
   }
 
  private:
-  // end_ = the pairs' distances at q (+) fraction dq (the kinematics in trial_)
-  void distances_at(const double *q, const double *dq, double fraction,
-                    const std::vector<Eigen::Index> &pairs, const double *low) {
+  // what limit was given: the pairs (count) at distances d at q, the others at least `beyond`
+  // apart, the near band and the floor
+  struct Given {
+    const Eigen::Index *pairs;
+    const double *d;
+    size_t count;
+    double near, floor, beyond;
+  };
+
+  // the geometry placements at q (+) fraction dq (its kinematics in trial_)
+  void place_trial(const double *q, const double *dq, double fraction) {
     const Eigen::Map<const Eigen::VectorXd> q0(q, model_.nq), v(dq, model_.nv);
     trial_q_.resize(model_.nq);
     if (fraction == 1.0)
@@ -2365,15 +2386,62 @@ class CollisionNarrow {
       pinocchio::integrate(model_, q0, (fraction * v).eval(), trial_q_);
     pinocchio::forwardKinematics(model_, *trial_, trial_q_);
     pinocchio::updateGeometryPlacements(model_, *trial_, geometry_, gdata_);
-    // a pair that cannot have moved down to its floor holds without Coal (see operator())
+  }
+
+  // The pairs not yet checked that the step to the present (trial) placements may bring
+  // below the floor, checked too: a pair's distance at q (d when given, else at least
+  // `beyond`) falls by no more than its geometries moved from their placements at q
+  // (moved_less). The damper's rows bound only the pairs within range at q, and only to first
+  // order: a long step (a low rate, large velocity limits, a free base near an obstacle) can
+  // carry a pair from out of range to inside d_s within one tick. Most steps move no
+  // geometry by half the room of the nearest pair not checked: then none is at risk; most
+  // others, none by half the room of the pairs out of range: then only given ones can be.
+  void add_at_risk(const Given &given) {
+    const size_t geometries = at_q_.size(), pairs = geometry_.collisionPairs.size();
+    motion_.resize(geometries);
+    double largest = 0.0;
+    for (size_t g = 0; g < geometries; ++g) {
+      motion_[g] = moved(gdata_.oMg[g], at_q_[g], extent_[g]);
+      if (!(motion_[g] <= largest)) largest = motion_[g];  // (NaN: largest)
+    }
+    if (std::min(given.near, given.beyond) - 2.0 * largest >= given.floor) return;
+    in_check_.assign(pairs, 0);
+    for (Eigen::Index k : checked_) in_check_[k] = 1;
+    const auto consider = [&](pinocchio::PairIndex k, double d0) {
+      const pinocchio::CollisionPair &ids = geometry_.collisionPairs[k];
+      const double room = d0 - given.floor;
+      if (in_check_[k] || motion_[ids.first] + motion_[ids.second] <= room ||
+          moved_less(gdata_.oMg[ids.first], gdata_.oMg[ids.second],
+                     Placed{at_q_[ids.first], at_q_[ids.second]}, extent_[ids.first],
+                     extent_[ids.second], room))
+        return;
+      checked_.push_back(Eigen::Index(k));
+      start_.push_back(d0);
+      floor_at_.push_back(std::min(d0, given.floor));
+      in_check_[k] = 1;
+      ++at_risk_;
+    };
+    for (size_t i = 0; i < given.count; ++i)
+      consider(pinocchio::PairIndex(given.pairs[i]), given.d[i]);
+    if (given.beyond - 2.0 * largest >= given.floor) return;
+    for (size_t i = 0; i < given.count; ++i) in_check_[given.pairs[i]] = 1;  // (done above)
+    for (pinocchio::PairIndex k = 0; k < pairs; ++k) consider(k, given.beyond);
+  }
+
+  // end_ = each checked pair's distance at the present (trial) placements; a pair that
+  // cannot have moved down to its floor holds without Coal (see operator())
+  void query_checked() {
+    const size_t n = checked_.size();
+    end_.resize(n);
     queried_.clear();
-    for (size_t i = 0; i < pairs.size(); ++i) {
+    for (size_t i = 0; i < n; ++i) {
       end_[i] = INFINITY;
-      if (!(coherent_ && stays_above(pinocchio::PairIndex(pairs[i]), low[i]))) queried_.push_back(i);
+      if (!(coherent_ && stays_above(pinocchio::PairIndex(checked_[i]), floor_at_[i])))
+        queried_.push_back(i);
     }
     pool_.run(queried_.size(), [&](size_t j) {
       const size_t i = queried_[j];
-      end_[i] = distance(pinocchio::PairIndex(pairs[i]));
+      end_[i] = distance(pinocchio::PairIndex(checked_[i]));
     });
   }
 
@@ -2517,6 +2585,11 @@ class CollisionNarrow {
   std::unique_ptr<Data> trial_ = std::make_unique<Data>(model_);  // limit_step's kinematics
   Eigen::VectorXd trial_q_;
   std::vector<double> end_;  // limit_step's distances at the trial configuration
+  decltype(pinocchio::GeometryData::oMg) at_q_;  // limit_step's geometry placements at q
+  std::vector<double> motion_;        // ... how far each geometry moved from there to a trial
+  std::vector<double> lower_at_q_;    // ... per pair: its distance at q, or a lower bound
+  std::vector<char> in_check_;        // ... per pair: whether it is checked
+  size_t at_risk_ = 0;                // ... how many pairs it checked beyond the near ones
   Found last_;               // what the last near or call found
   std::array<double, 3> seconds_{};
   PairPool pool_;  // (last: its workers stop first)
@@ -2576,10 +2649,11 @@ class CollisionDamper {
     }
   }
 
-  // the fraction of the step dq from q that limit_step keeps, over this tick's pairs
+  // the fraction of the step dq from q that limit_step keeps, over this tick's pairs (every
+  // other pair out of range)
   double limit(const double *q, const double *dq) {
     return narrow_.limit(q, dq, found_.pair.data(), found_.d.data(), found_.size(), near_,
-                         floor_);
+                         floor_, influence_);
   }
 
   size_t size() const { return found_.size(); }
@@ -2687,7 +2761,8 @@ NB_MODULE(_kernel, m) {
       .def("pair_distances", &CollisionNarrow::pair_distances, nb::arg("data"),
            nb::arg("pairs"))
       .def("limit_step", &CollisionNarrow::limit_step, nb::arg("q"), nb::arg("dq"),
-           nb::arg("pairs"), nb::arg("d"), nb::arg("near"), nb::arg("floor"))
+           nb::arg("pairs"), nb::arg("d"), nb::arg("near"), nb::arg("floor"),
+           nb::arg("beyond"))
       .def("last", [](const CollisionNarrow &n) { return n.last().arrays(); })
       .def_prop_ro("skipped", &CollisionNarrow::skipped)
       .def_prop_ro("tested", &CollisionNarrow::tested)
@@ -2697,6 +2772,7 @@ NB_MODULE(_kernel, m) {
       })
       .def_prop_ro("candidates", &CollisionNarrow::candidates)
       .def_prop_ro("checked", &CollisionNarrow::checked)
+      .def_prop_ro("at_risk", &CollisionNarrow::at_risk)
       .def_prop_ro("threads", &CollisionNarrow::threads)
       .def_prop_ro("worker_queries", &CollisionNarrow::worker_queries);
   nb::class_<CollisionDamper>(m, "CollisionDamper")

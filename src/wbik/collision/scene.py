@@ -22,6 +22,7 @@ import numbers
 import os
 from dataclasses import dataclass
 
+import coal
 import numpy as np
 import pinocchio as pin
 
@@ -176,6 +177,7 @@ class CollisionScene:
             self._joint_b.tolist(), broad=self._broad, unbounded=self._unbounded,
             every_pair=len(pairs) <= EVERY_PAIR_LIMIT, threads=self.threads)
         self._cache_key = None
+        self._extent = None  # (centres, radii) of the geometries, made on first use
         self._last: Distances | None = None
         self._pending = None  # the kernel object holding the last distances, read on demand
 
@@ -292,14 +294,75 @@ class CollisionScene:
     def compiled_limit_step(self, conf: Configuration, dq: np.ndarray, D: Distances,
                             near: float, floor: float) -> float | None:
         """``CollisionAvoidance.limit_step``'s fraction of dq for the pairs of D (at conf)
-        nearer than ``near``, each with the floor min(d, floor): their selection, trial
-        kinematics and distances in one kernel call; None on the Python path."""
+        nearer than ``near``, each with the floor min(d, floor), and the pairs the step may
+        bring below ``floor`` (``at_risk``): their selection, trial kinematics and distances
+        in one kernel call; None on the Python path."""
         if self._compiled is None:
             return None
-        fraction = self._compiled.limit_step(conf.q, dq, D.pair, D.d, near, floor)
+        fraction = self._compiled.limit_step(conf.q, dq, D.pair, D.d, near, floor,
+                                             self.influence_distance)
         if self._compiled.checked:  # the placements end at a trial configuration
             self._cache_key = None
         return fraction
+
+    def placements(self, data) -> tuple[np.ndarray, np.ndarray]:
+        """Every geometry's world placement at ``data``'s kinematics (updated): rotations
+        (G x 3 x 3) and translations (G x 3), copies."""
+        pin.updateGeometryPlacements(self.model, data, self.geometry, self.geometry_data)
+        self._cache_key = None  # (data may hold another configuration than the cached one)
+        oMg = self.geometry_data.oMg
+        return np.array([M.rotation for M in oMg]), np.array([M.translation for M in oMg])
+
+    def at_risk(self, at_q, data, D: Distances, checked, floor: float):
+        """The pairs besides ``checked`` that a step from the placements ``at_q``
+        (``placements``) to ``data``'s kinematics may bring below ``floor``: (their indices,
+        their distances at q or a lower bound). A pair's distance falls by no more than its
+        two geometries' points move, and a point within r of a centre c by no more than
+        |M c - M0 c| + r |R - R0| (spectral norm); D holds the pairs within range at q, the
+        others are at least the influence distance apart there."""
+        (R0, p0), (R1, p1) = at_q, self.placements(data)
+        centre, radius = self._extents()
+        moves = np.linalg.norm(np.einsum("gij,gj->gi", R1 - R0, centre) + p1 - p0, axis=1)
+        turns = np.linalg.norm(R1 - R0, axis=(1, 2)) / np.sqrt(2.0)  # (Frobenius / sqrt 2)
+        bounded = np.isfinite(radius)  # a half-space: 0 if it stayed in place, else infinite
+        motion = np.where(bounded, moves + np.where(bounded, radius, 0.0) * turns,
+                          np.where((moves == 0) & (turns == 0), 0.0, np.inf))
+        lower = np.full(len(self.pairs), self.influence_distance)
+        lower[D.pair] = D.d
+        a, b = np.array(self.pairs).T
+        risk = ~(motion[a] + motion[b] <= lower - floor)  # (NaN: at risk)
+        risk[np.asarray(checked, dtype=int)] = False
+        k = np.flatnonzero(risk)
+        return k, lower[k]
+
+    def _extents(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per geometry, a centre and a radius (its own frame) holding all its points: the
+        ball around its local box's centre through its farthest vertex (a convex or a mesh),
+        a sphere itself, else through the box's corners; a half-space's radius is infinite."""
+        if self._extent is None:
+            centres, radii = [], []
+            for obj in self.geometry.geometryObjects:
+                shape = obj.geometry
+                if isinstance(shape, (coal.Halfspace, coal.Plane)):
+                    centres.append(np.zeros(3)), radii.append(np.inf)
+                    continue
+                shape.computeLocalAABB()
+                box = shape.aabb_local
+                centre = 0.5 * (np.asarray(box.min_) + np.asarray(box.max_))
+                if isinstance(shape, coal.Sphere):
+                    centres.append(np.zeros(3)), radii.append(shape.radius)
+                    continue
+                points = None
+                if isinstance(shape, coal.ConvexBase):
+                    points = np.asarray(shape.points())
+                elif isinstance(shape, coal.BVHModelBase):
+                    points = np.asarray(shape.vertices())
+                if points is None or not len(points):
+                    points = np.asarray(box.max_)[None]
+                centres.append(centre)
+                radii.append(float(np.max(np.linalg.norm(points - centre, axis=1))))
+            self._extent = np.array(centres), np.array(radii)
+        return self._extent
 
     def _narrow(self, conf, candidates, below) -> Distances:
         """Coal's distance for each candidate pair (placements up to date); those below

@@ -18,8 +18,9 @@ A row is the distance's linearisation at the closest features. Between convex hu
 meshes) the distance is only piecewise smooth: when two hulls slide along each other the
 closest features change within a tick and the distance can fall a few millimetres below
 what the row predicts. So the rows aim ``ROW_MARGIN`` outside d_s, and after the solve the
-pairs near d_s are checked at the end of the step, which is shortened (``limit_step``) if
-one would end inside d_s.
+pairs near d_s, and any pair the step may carry below d_s from further away (a long step can
+cross the influence distance and d_s within one tick, with no row to stop it), are checked
+at the end of the step, which is shortened (``limit_step``) if one would end inside d_s.
 """
 
 from __future__ import annotations
@@ -160,37 +161,46 @@ class CollisionAvoidance:
         names = self.scene.pair_names
         return [names[k] for k in self._pairs]
 
-    def _at_end(self, conf, dq, pairs, fraction=1.0):
+    def _at_end(self, conf, dq, fraction, D, pairs, start, at_q):
+        """The checked pairs (with their distances at q, start) and their distances at
+        q (+) fraction dq, the pairs that step may bring below the floor added to them
+        (``CollisionScene.at_risk``; at_q: the geometry placements at q)."""
         if self._trial is None:
             self._trial = Configuration(self.scene.robot, frames=[])  # joints suffice
         self._trial.update(pin.integrate(self.scene.model, conf.q, fraction * dq))
-        return self.scene.pair_distances(self._trial, pairs)
+        hold = self.scene.safety_distance - STEP_TOLERANCE
+        risk, lower = self.scene.at_risk(at_q, self._trial.data, D, pairs, hold)
+        pairs, start = np.concatenate([pairs, risk]), np.concatenate([start, lower])
+        return pairs, start, self.scene.pair_distances(self._trial, pairs)
 
     def limit_step(self, conf: Configuration, dq: np.ndarray) -> float:
-        """The fraction f of the step dq such that q (+) f dq keeps every near pair (within
-        CHECK_BAND of d_s) above its floor (d_s less STEP_TOLERANCE, or where it is if
-        already deeper): 1 when the full step does (or no pair is near); else the fraction
-        at which the worst pair's distance, interpolated between the start and the full
-        step, meets its floor, less a tenth, if that holds; else 0."""
+        """The fraction f of the step dq such that q (+) f dq keeps every checked pair above
+        its floor (d_s less STEP_TOLERANCE, or where it is if already deeper): 1 when the
+        full step does (or no pair is checked); else the fraction at which the worst pair's
+        distance, interpolated between the start and the full step, meets its floor, less a
+        tenth, if that holds; else 0. Checked: the near pairs (within CHECK_BAND of d_s), and
+        any pair the step may carry below the floor, however far it starts (a long step can
+        cross the influence distance and d_s within one tick: the rows bound only the pairs
+        within range, and only to first order)."""
         D, ds = self.scene.distances(conf), self.scene.safety_distance
-        fraction = self.scene.compiled_limit_step(conf, dq, D, ds + CHECK_BAND,
-                                                  ds - STEP_TOLERANCE)
+        hold = ds - STEP_TOLERANCE
+        fraction = self.scene.compiled_limit_step(conf, dq, D, ds + CHECK_BAND, hold)
         if fraction is not None:  # (the same rule, in the kernel)
             return fraction
         near = np.flatnonzero(D.d < ds + CHECK_BAND)
-        if not len(near):
-            return 1.0
-        pairs, start = D.pair[near], D.d[near]
-        floor = np.minimum(start, ds - STEP_TOLERANCE)
-        end = self._at_end(conf, dq, pairs)
+        at_q = self.scene.placements(conf.data)
+        pairs, start, end = self._at_end(conf, dq, 1.0, D, D.pair[near], D.d[near], at_q)
+        floor = np.minimum(start, hold)
         if np.all(end >= floor):
             return 1.0
         falling = end < floor
+        if not np.any(falling):  # (only NaN distances)
+            return 0.0
         fraction = 0.9 * float(np.min((start[falling] - floor[falling]) /
                                       (start[falling] - end[falling])))
         if fraction > 0:
-            margin = np.min(self._at_end(conf, dq, pairs, fraction) - floor)
-            if margin >= 0:
+            pairs, start, end = self._at_end(conf, dq, fraction, D, pairs, start, at_q)
+            if np.all(end >= np.minimum(start, hold)):
                 return fraction
         return 0.0
 
