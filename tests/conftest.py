@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import signal
 
+import coal
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -37,3 +38,34 @@ def random_configuration(robot: wbik.Robot, rng: np.random.Generator) -> np.ndar
         q[:3] = rng.uniform(-0.5, 0.5, 3)
         q[3:7] = pin.Quaternion(pin.exp3(rng.uniform(-1, 1, 3))).coeffs()  # x y z w
     return q
+
+
+def hull_geometry(robot):
+    """The robot's collision geometry with each mesh replaced by its convex hull (Coal), or
+    kept where Coal cannot build one (as wbik does)."""
+    geometry = robot.collision_model.copy()
+    geometry.removeAllCollisionPairs()
+    for g in geometry.geometryObjects:
+        if isinstance(g.geometry, coal.BVHModelBase):
+            try:
+                g.geometry.buildConvexHull(True, "Qt")
+            except RuntimeError:
+                continue
+            g.geometry = g.geometry.convex
+    return geometry
+
+
+def self_distances(robot, qs, pair_names):
+    """Per q: every named self-collision pair's distance (n_q x n_pairs), plain Pinocchio."""
+    geometry = hull_geometry(robot)
+    names = [g.name for g in geometry.geometryObjects]
+    for name in pair_names:
+        a, b = name.split("/")
+        geometry.addCollisionPair(pin.CollisionPair(names.index(a), names.index(b)))
+    data, gdata = robot.model.createData(), pin.GeometryData(geometry)
+    out = []
+    for q in qs:
+        pin.updateGeometryPlacements(robot.model, data, geometry, gdata, q)
+        pin.computeDistances(geometry, gdata)
+        out.append([r.min_distance for r in gdata.distanceResults])
+    return np.array(out)

@@ -1,6 +1,6 @@
-"""Every robot of example-robot-data through ``wbik.load_robot``: converged IK on an end frame
-and a short task stack, within the limits; the robots that cannot work fail with a clear
-WbikError that says why.
+"""Every robot of example-robot-data through ``wbik.load_robot``: converged IK on an end frame,
+a short task stack within the limits, and self-collision avoidance checked pair by pair with
+plain Pinocchio; the robots that cannot work fail with a clear WbikError that says why.
 
 Each robot is loaded once (the registry's, which the other tests share, through the session
 fixture); its meshes are most of the ~1 min this takes. The IK budget and the stack's ticks are
@@ -9,12 +9,15 @@ short: the point is that every model works, not how well.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pinocchio as pin
 import pytest
 from example_robot_data.robots_loader import ROBOTS
 
 import wbik
+from conftest import self_distances
 from wbik.robot import registry_names
 
 # robot -> what its error must say
@@ -26,6 +29,13 @@ if getattr(pin, "WITH_SDFORMAT", False):  # (then its loops are the reason)
     CANNOT["cassie"] = "closed kinematic loops"
 
 DT, TICKS = 0.01, 15
+
+NO_PAIRS = {  # robot -> why it has no self-collision scene (its error says so)
+    "alexander": "no collision geometry", "asr_twodof": "no collision geometry",
+    "human": "no collision geometry", "simple_humanoid_classical": "no collision geometry",
+    "hector": "no collision pair to watch", "iris": "no collision pair to watch",
+    "simple_humanoid": "no collision pair to watch",
+}
 
 
 def end_frame(robot: wbik.Robot) -> str:
@@ -98,3 +108,35 @@ def test_every_example_robot_data_robot(robots, name):
         violation = robot.limit_violation(conf.q)
     assert np.all(np.isfinite(conf.q))
     assert task.errors(conf)["error"] < 0.5 * start + 1e-9, (frame, start)
+
+    # self-collision avoidance: a posture task pulls toward a random configuration
+    if name in NO_PAIRS:
+        with pytest.raises(wbik.WbikError, match=NO_PAIRS[name]):
+            wbik.CollisionScene(robot, [], self_collision=True)
+        return
+    check_self_collision_avoidance(robot, rng)
+
+
+def check_self_collision_avoidance(robot: wbik.Robot, rng: np.random.Generator) -> None:
+    """No enabled pair, recomputed with plain Pinocchio on the hulls at every tick, goes more
+    than 1 mm below d_s (below where it starts, if deeper) while a posture task pulls toward a
+    random configuration under collision avoidance (some robots' velocity limits, 1000 rad/s
+    and more, let one step cross the influence distance and d_s at once)."""
+    with warnings.catch_warnings():  # (the pairs touching at the default posture: left out)
+        warnings.simplefilter("ignore")
+        scene = wbik.CollisionScene(robot, [], self_collision=True)
+    posture = wbik.PostureTask(robot, 1e-3)
+    posture.set_target(robot.random_configuration(rng))
+    stack = wbik.Stack(robot.nv, [posture], [wbik.ConfigurationLimit(robot),
+                                             wbik.VelocityLimit(robot),
+                                             wbik.CollisionAvoidance(scene)])
+    solver, conf = wbik.WeightedSolver(stack), wbik.Configuration(robot)
+    qs = [conf.q.copy()]
+    for _ in range(TICKS):
+        solver.step(conf, DT)
+        assert solver.report.ok, solver.report.status
+        qs.append(conf.q.copy())
+    d = self_distances(robot, qs, scene.pair_names)
+    floor = np.minimum(d[0], scene.safety_distance) - 1e-3
+    worst = int(np.argmin((d - floor).min(axis=0)))
+    assert np.all(d >= floor), (scene.pair_names[worst], d[:, worst])

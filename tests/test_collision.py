@@ -16,6 +16,7 @@ import pinocchio as pin
 import pytest
 
 import wbik
+from conftest import hull_geometry, self_distances
 from wbik.config.build import build_setup
 from wbik.config.schema import CollisionTaskSpec, RobotSpec
 from wbik.config.load import read_config
@@ -45,17 +46,6 @@ def run_config(name, tmp_path, edit=None):
     return setup, record, t, qs
 
 
-def hull_geometry(robot):
-    """The robot's collision geometry with each mesh replaced by its convex hull (Coal)."""
-    geometry = robot.collision_model.copy()
-    geometry.removeAllCollisionPairs()
-    for g in geometry.geometryObjects:
-        if isinstance(g.geometry, coal.BVHModelBase):
-            g.geometry.buildConvexHull(True, "Qt")
-            g.geometry = g.geometry.convex
-    return geometry
-
-
 def distances_to(robot, qs, shape, placements):
     """Per q: the smallest distance of any moving robot collision hull (links fixed to the
     world cannot avoid anything and are not paired) to a Coal shape placed at placements[k]."""
@@ -73,22 +63,6 @@ def distances_to(robot, qs, shape, placements):
             coal.distance(g.geometry, gdata.oMg[i], shape, M, request, result)
             best = min(best, result.min_distance)
         out.append(best)
-    return np.array(out)
-
-
-def self_distances(robot, qs, pair_names):
-    """Per q: every named self-collision pair's distance (n_q x n_pairs), plain Pinocchio."""
-    geometry = hull_geometry(robot)
-    names = [g.name for g in geometry.geometryObjects]
-    for name in pair_names:
-        a, b = name.split("/")
-        geometry.addCollisionPair(pin.CollisionPair(names.index(a), names.index(b)))
-    data, gdata = robot.model.createData(), pin.GeometryData(geometry)
-    out = []
-    for q in qs:
-        pin.updateGeometryPlacements(robot.model, data, geometry, gdata, q)
-        pin.computeDistances(geometry, gdata)
-        out.append([r.min_distance for r in gdata.distanceResults])
     return np.array(out)
 
 
