@@ -456,16 +456,21 @@ def test_a_long_step_never_carries_a_self_collision_pair_through_the_safety_dist
     robot = robots("quadruped")
     scene = wbik.CollisionScene(robot, [], self_collision=True)
     pairs = scene.pair_names
+    target = robot.random_configuration(np.random.default_rng(0))
 
     def run(avoid):
         posture = wbik.PostureTask(robot, 1e-3)
-        posture.set_target(robot.random_configuration(np.random.default_rng(0)))
+        posture.set_target(target)
         qs = long_steps(robot, [posture], scene if avoid else None, 0.01, 1.0, 30,
                         wbik.WeightedSolver)
-        return self_distances(robot, qs, pairs).min()
+        error = np.linalg.norm(qs[:, 7:] - target[7:], axis=1)  # (the joints')
+        return self_distances(robot, qs, pairs).min(), error[0], error[-1]
 
-    assert run(avoid=True) >= scene.safety_distance - TOLERANCE
-    assert run(avoid=False) < 0
+    closest, start, end = run(avoid=True)
+    assert closest >= scene.safety_distance - TOLERANCE
+    # the step refused where a shorter one is safe would hold the robot still (its halves)
+    assert end < 0.5 * start, (start, end)
+    assert run(avoid=False)[0] < 0
 
 
 def test_soft_collision_cost_keeps_the_hand_off_the_wall(tmp_path):

@@ -2309,7 +2309,8 @@ class CollisionNarrow {
   // bring below `floor` (see add_at_risk). The fraction f of the step dq from q such that
   // q (+) f dq keeps each checked pair above its floor: 1 when the full step does (or none is
   // checked), else the fraction at which the worst pair's interpolated distance meets its
-  // floor, less a tenth, if that holds, else 0. The trial configurations' kinematics go into
+  // floor, less a tenth, if that holds, else the first of its halves that does (up to
+  // SHORTER_STEPS of them), else 0. The trial configurations' kinematics go into
   // the kernel's own Data; the geometry placements are left at the last trial when a pair was
   // checked, as pair_distances leaves them (Coal's results too, for the pairs the trial
   // computed: one that provably holds is not computed), else put back as they were.
@@ -2355,16 +2356,24 @@ class CollisionNarrow {
     }
     if (holds) return 1.0;
     fraction = 0.9 * fraction;  // (no falling pair, only NaN distances: infinity, refused below)
-    if (fraction > 0 && std::isfinite(fraction)) {
+    // Along a long step the distance can be far from linear (a leg swung through the base
+    // early in it): then halves of that fraction, a few (else the same step, refused at
+    // every tick, would hold the robot still out of the rows' range)
+    for (int halvings = 0; halvings <= SHORTER_STEPS && fraction > 0 && std::isfinite(fraction);
+         ++halvings, fraction *= 0.5) {
       place_trial(q, dq, fraction);
       add_at_risk(given);  // (the pairs at risk on this shorter step, besides those above)
       query_checked();
-      for (size_t i = 0; i < checked_.size(); ++i)
-        if (!(end_[i] >= floor_at_[i])) return 0.0;
-      return fraction;
+      bool all = true;
+      for (size_t i = 0; i < checked_.size() && all; ++i) all = end_[i] >= floor_at_[i];
+      if (all) return fraction;
     }
     return 0.0;
   }
+
+  // how many times limit_step halves a shortened step that still fails (CollisionAvoidance.
+  // SHORTER_STEPS, the same)
+  static constexpr int SHORTER_STEPS = 6;
 
  private:
   // what limit was given: the pairs (count) at distances d at q, the others at least `beyond`

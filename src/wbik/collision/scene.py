@@ -51,6 +51,25 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
                             a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]])
 
 
+
+def _extent(shape) -> tuple[np.ndarray, float]:
+    """A ball (centre in the shape's frame, radius) holding the shape: around its local box's
+    centre through its farthest vertex (a convex or a mesh), a sphere itself, else through the
+    box's corners; a half-space's radius is infinite."""
+    if isinstance(shape, (coal.Halfspace, coal.Plane)):
+        return np.zeros(3), np.inf
+    if isinstance(shape, coal.Sphere):
+        return np.zeros(3), shape.radius
+    shape.computeLocalAABB()
+    box = shape.aabb_local
+    centre = 0.5 * (np.asarray(box.min_) + np.asarray(box.max_))
+    points = np.asarray(box.max_)[None]
+    if isinstance(shape, coal.ConvexBase) and shape.num_points:
+        points = np.asarray(shape.points())
+    elif isinstance(shape, coal.BVHModelBase) and shape.num_vertices:
+        points = np.asarray(shape.vertices())
+    return centre, float(np.max(np.linalg.norm(points - centre, axis=1)))
+
 @dataclass
 class Distances:
     """The pairs within the influence distance at one configuration (K of them).
@@ -336,31 +355,9 @@ class CollisionScene:
         return k, lower[k]
 
     def _extents(self) -> tuple[np.ndarray, np.ndarray]:
-        """Per geometry, a centre and a radius (its own frame) holding all its points: the
-        ball around its local box's centre through its farthest vertex (a convex or a mesh),
-        a sphere itself, else through the box's corners; a half-space's radius is infinite."""
+        """Per geometry, a centre and a radius (its own frame) holding all its points."""
         if self._extent is None:
-            centres, radii = [], []
-            for obj in self.geometry.geometryObjects:
-                shape = obj.geometry
-                if isinstance(shape, (coal.Halfspace, coal.Plane)):
-                    centres.append(np.zeros(3)), radii.append(np.inf)
-                    continue
-                shape.computeLocalAABB()
-                box = shape.aabb_local
-                centre = 0.5 * (np.asarray(box.min_) + np.asarray(box.max_))
-                if isinstance(shape, coal.Sphere):
-                    centres.append(np.zeros(3)), radii.append(shape.radius)
-                    continue
-                points = None
-                if isinstance(shape, coal.ConvexBase):
-                    points = np.asarray(shape.points())
-                elif isinstance(shape, coal.BVHModelBase):
-                    points = np.asarray(shape.vertices())
-                if points is None or not len(points):
-                    points = np.asarray(box.max_)[None]
-                centres.append(centre)
-                radii.append(float(np.max(np.linalg.norm(points - centre, axis=1))))
+            centres, radii = zip(*(_extent(g.geometry) for g in self.geometry.geometryObjects))
             self._extent = np.array(centres), np.array(radii)
         return self._extent
 

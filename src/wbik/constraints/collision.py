@@ -38,6 +38,7 @@ DEFAULT_GAIN = 1.0  # m/s: the closing speed allowed at the influence distance
 ROW_MARGIN = 0.002  # m: the rows aim this far outside d_s, room for their linearisation error
 CHECK_BAND = 0.005  # m: pairs within d_s + this are checked at the end of each step
 STEP_TOLERANCE = 2e-4  # m a checked pair may end below d_s (solver and GJK tolerances)
+SHORTER_STEPS = 6  # halvings of a shortened step that still fails before none is taken
 
 
 def damper_lower(d: np.ndarray, approach: np.ndarray, dt: float, gain: float, aim: float,
@@ -178,7 +179,8 @@ class CollisionAvoidance:
         its floor (d_s less STEP_TOLERANCE, or where it is if already deeper): 1 when the
         full step does (or no pair is checked); else the fraction at which the worst pair's
         distance, interpolated between the start and the full step, meets its floor, less a
-        tenth, if that holds; else 0. Checked: the near pairs (within CHECK_BAND of d_s), and
+        tenth, if that holds; else the first of its halves that does (up to SHORTER_STEPS of
+        them); else 0. Checked: the near pairs (within CHECK_BAND of d_s), and
         any pair the step may carry below the floor, however far it starts (a long step can
         cross the influence distance and d_s within one tick: the rows bound only the pairs
         within range, and only to first order)."""
@@ -198,10 +200,16 @@ class CollisionAvoidance:
             return 0.0
         fraction = 0.9 * float(np.min((start[falling] - floor[falling]) /
                                       (start[falling] - end[falling])))
-        if fraction > 0:
+        # Along a long step the distance can be far from linear (a leg swung through the base
+        # early in it): then halves of that fraction, a few (else the same step, refused at
+        # every tick, would hold the robot still out of the rows' range)
+        for _ in range(SHORTER_STEPS + 1):
+            if not fraction > 0:
+                break
             pairs, start, end = self._at_end(conf, dq, fraction, D, pairs, start, at_q)
             if np.all(end >= np.minimum(start, hold)):
                 return fraction
+            fraction *= 0.5
         return 0.0
 
     def active_rows(self, dq: np.ndarray, tolerance: float = 1e-9) -> int:
