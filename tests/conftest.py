@@ -69,3 +69,19 @@ def self_distances(robot, qs, pair_names):
         pin.computeDistances(geometry, gdata)
         out.append([r.min_distance for r in gdata.distanceResults])
     return np.array(out)
+
+
+def run_under_limits(robot, tasks, scene, dt, gain, ticks, solver):
+    """The configurations of a run of these tasks under the limits (and collision avoidance
+    with this scene and gain, when scene is not None), one per tick, the start included."""
+    constraints = [wbik.ConfigurationLimit(robot), wbik.VelocityLimit(robot)]
+    if scene is not None:
+        constraints.append(wbik.CollisionAvoidance(scene, gain))
+    solver = solver(wbik.Stack(robot.nv, tasks, constraints))
+    conf = wbik.Configuration(robot)
+    qs = [conf.q.copy()]
+    for _ in range(ticks):
+        solver.step(conf, dt)
+        assert solver.report.ok, solver.report.status
+        qs.append(conf.q.copy())
+    return np.array(qs)

@@ -17,7 +17,7 @@ import pytest
 from example_robot_data.robots_loader import ROBOTS
 
 import wbik
-from conftest import self_distances
+from conftest import run_under_limits, self_distances
 from wbik.robot import registry_names
 
 # robot -> what its error must say
@@ -127,15 +127,7 @@ def check_self_collision_avoidance(robot: wbik.Robot, rng: np.random.Generator) 
         scene = wbik.CollisionScene(robot, [], self_collision=True)
     posture = wbik.PostureTask(robot, 1e-3)
     posture.set_target(robot.random_configuration(rng))
-    stack = wbik.Stack(robot.nv, [posture], [wbik.ConfigurationLimit(robot),
-                                             wbik.VelocityLimit(robot),
-                                             wbik.CollisionAvoidance(scene)])
-    solver, conf = wbik.WeightedSolver(stack), wbik.Configuration(robot)
-    qs = [conf.q.copy()]
-    for _ in range(TICKS):
-        solver.step(conf, DT)
-        assert solver.report.ok, solver.report.status
-        qs.append(conf.q.copy())
+    qs = run_under_limits(robot, [posture], scene, DT, 1.0, TICKS, wbik.WeightedSolver)
     d = self_distances(robot, qs, scene.pair_names)
     floor = np.minimum(d[0], scene.safety_distance) - 1e-3
     worst = int(np.argmin((d - floor).min(axis=0)))

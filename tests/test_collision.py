@@ -16,7 +16,7 @@ import pinocchio as pin
 import pytest
 
 import wbik
-from conftest import hull_geometry, self_distances
+from conftest import hull_geometry, run_under_limits, self_distances
 from wbik.config.build import build_setup
 from wbik.config.schema import CollisionTaskSpec, RobotSpec
 from wbik.config.load import read_config
@@ -401,22 +401,6 @@ def test_gain_that_could_jump_the_safety_distance_in_one_tick_is_refused(tmp_pat
     assert res.returncode == 2 and "could cross the safety distance" in res.stderr, res.stderr
 
 
-def long_steps(robot, tasks, scene, dt, gain, ticks, solver):
-    """The configurations of a run of these tasks under the limits (and collision avoidance
-    with this scene and gain, when scene is not None), one per tick, the start included."""
-    constraints = [wbik.ConfigurationLimit(robot), wbik.VelocityLimit(robot)]
-    if scene is not None:
-        constraints.append(wbik.CollisionAvoidance(scene, gain))
-    solver = solver(wbik.Stack(robot.nv, tasks, constraints))
-    conf = wbik.Configuration(robot)
-    qs = [conf.q.copy()]
-    for _ in range(ticks):
-        solver.step(conf, dt)
-        assert solver.report.ok, solver.report.status
-        qs.append(conf.q.copy())
-    return np.array(qs)
-
-
 @pytest.mark.parametrize("solver", [wbik.WeightedSolver, wbik.HierarchicalSolver])
 def test_a_long_step_never_carries_a_pair_from_out_of_range_through_the_safety_distance(
         robots, solver):
@@ -437,7 +421,7 @@ def test_a_long_step_never_carries_a_pair_from_out_of_range_through_the_safety_d
         scene = wbik.CollisionScene(robot, [wbik.Obstacle("wall", "box", wall[1],
                                                           size=[0.6, 0.01, 0.6])],
                                     self_collision=False) if avoid else None
-        qs = long_steps(robot, [hand, posture], scene, dt, gain, 30, solver)
+        qs = run_under_limits(robot, [hand, posture], scene, dt, gain, 30, solver)
         return qs, distances_to(robot, qs, wall[0], [wall[1]] * len(qs))
 
     qs, d = run(avoid=True)
@@ -461,7 +445,7 @@ def test_a_long_step_never_carries_a_self_collision_pair_through_the_safety_dist
     def run(avoid):
         posture = wbik.PostureTask(robot, 1e-3)
         posture.set_target(target)
-        qs = long_steps(robot, [posture], scene if avoid else None, 0.01, 1.0, 30,
+        qs = run_under_limits(robot, [posture], scene if avoid else None, 0.01, 1.0, 30,
                         wbik.WeightedSolver)
         error = np.linalg.norm(qs[:, 7:] - target[7:], axis=1)  # (the joints')
         return self_distances(robot, qs, pairs).min(), error[0], error[-1]
