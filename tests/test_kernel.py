@@ -1005,13 +1005,14 @@ def test_the_collision_step_check_is_the_same_on_both_paths(monkeypatch):
     """CollisionAvoidance.limit_step (the step shortened so that no near pair ends inside
     its floor): the kernel's one call gives the Python path's fraction exactly, over TALOS
     configurations with pairs near or inside d_s and random steps: full steps, shortened
-    ones and refused ones (0) among them."""
+    ones and refused ones (0) among them, and steps long enough to check pairs that were not
+    near."""
     robot = load("talos")
     avoid = {compiled: on_path(monkeypatch, compiled, lambda: wbik.CollisionAvoidance(
         wbik.CollisionScene(robot, influence_distance=0.08)))  # noqa: B023
         for compiled in (True, False)}
     assert avoid[True].scene._compiled is not None and avoid[False].scene._compiled is None
-    conf, rng, seen = wbik.Configuration(robot), np.random.default_rng(11), []
+    conf, rng, seen, at_risk = wbik.Configuration(robot), np.random.default_rng(11), [], 0
     while len(seen) < 60:
         conf.update(random_configuration(robot, rng))
         for scale in (0.002, 0.02, 0.2):
@@ -1019,8 +1020,10 @@ def test_the_collision_step_check_is_the_same_on_both_paths(monkeypatch):
             fraction = avoid[True].limit_step(conf, dq)
             assert fraction == avoid[False].limit_step(conf, dq)
             seen.append(fraction)
+            at_risk += avoid[True].scene._compiled.at_risk  # (pairs beyond the near ones)
     seen = np.array(seen)
     assert np.any(seen == 1.0) and np.any(seen == 0.0) and np.any((seen > 0) & (seen < 1))
+    assert at_risk > 0
 
 
 @needs_kernel

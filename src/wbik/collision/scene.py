@@ -173,6 +173,7 @@ class CollisionScene:
             request.security_margin = influence_distance
         self._broad = pin.BroadPhaseManager_DynamicAABBTreeCollisionManager(
             self.model, geometry, self.geometry_data)
+        self._geometry_a, self._geometry_b = np.array(pairs).T
         self._joint_a = np.array([geometry.geometryObjects[a].parentJoint for a, _ in pairs])
         self._joint_b = np.array([geometry.geometryObjects[b].parentJoint for _, b in pairs])
         self._obstacle_of = {index: obstacle for obstacle, index, _, _ in self._slots}
@@ -348,7 +349,7 @@ class CollisionScene:
                           np.where((moves == 0) & (turns == 0), 0.0, np.inf))
         lower = np.full(len(self.pairs), self.influence_distance)
         lower[D.pair] = D.d
-        a, b = np.array(self.pairs).T
+        a, b = self._geometry_a, self._geometry_b
         risk = ~(motion[a] + motion[b] <= lower - floor)  # (NaN: at risk)
         risk[np.asarray(checked, dtype=int)] = False
         k = np.flatnonzero(risk)
