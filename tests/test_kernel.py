@@ -22,7 +22,7 @@ from wbik.config.load import read_config
 from wbik.loop import run_setup
 from wbik.resources import data_dir
 
-from conftest import random_configuration
+from conftest import random_configuration, self_distances
 
 needs_kernel = pytest.mark.skipif(kernel._KERNEL is None, reason=f"kernel {kernel._MISSING}")
 
@@ -773,6 +773,39 @@ def test_a_collision_tick_and_its_step_in_one_kernel_call_is_solve_then_integrat
 
 
 @needs_kernel
+def test_deferred_collision_rows_change_no_step_and_no_report(monkeypatch, robots):
+    """A collision tick that finds its pairs itself leaves out the rows that cannot bind
+    its step (CollisionAvoidance.defer_rows; the step checked after the solve): on TALOS's
+    hands driven through each other, the same q, step fractions, rows and distances tick
+    for tick as with every row written, read between ticks or not; rows were deferred,
+    some computed after a solve and their ticks solved again; every enabled pair
+    recomputed with plain Pinocchio stays at least d_s - 1 mm apart, and the twin run
+    without avoidance crosses."""
+    monkeypatch.setenv("WBIK_KERNEL", "1")
+    robot, TICKS = robots("talos"), 150
+    # (a scene each: a pair's GJK warm start is the one its first distance in range ended with)
+    every, _ = _talos_hands_through(robot, wbik.CollisionScene(robot), TICKS, defer=False,
+                                    read=True)
+    deferred, avoidance = _talos_hands_through(robot, wbik.CollisionScene(robot), TICKS,
+                                               read=True)
+    unread, unread_avoidance = _talos_hands_through(robot, wbik.CollisionScene(robot), TICKS)
+    scene = avoidance.scene
+    for a, b, c in zip(every, deferred, unread, strict=True):
+        assert np.array_equal(a[0], b[0]) and np.array_equal(a[0], c[0])
+        assert a[1] == b[1] == c[1] and a[2] == b[2] and np.array_equal(a[3], b[3])
+    assert sum(a[1] < 1 for a in every) >= 5  # (steps shortened: the step check ran)
+    damper = unread_avoidance._compiled
+    assert damper.resolved >= 5 and damper.solved_again >= 5, (damper.resolved,
+                                                                 damper.solved_again)
+    assert avoidance._compiled.resolved >= 5
+    qs = np.array([a[0] for a in deferred])
+    d = self_distances(robot, qs[::3], scene.pair_names)
+    assert d.min() >= scene.safety_distance - 1e-3, scene.pair_names[d.min(0).argmin()]
+    free, _ = _talos_hands_through(robot, None, TICKS)
+    assert self_distances(robot, [a[0] for a in free[::10]], scene.pair_names).min() < 0
+
+
+@needs_kernel
 def test_the_hierarchy_in_one_kernel_call_matches_its_python_levels(monkeypatch, robots):
     """Three levels under two hard contacts: one kernel call per tick, the same run and
     level reports as the levels solved in Python; a contact that cannot hold makes the call
@@ -867,17 +900,23 @@ def test_collision_distances_and_rows_are_the_same_on_both_paths(monkeypatch, na
     assert found >= 50
 
 
-def _talos_hands_through(robot, threads: int, ticks: int = 60):
-    """TALOS driving its hands through each other, feet held, under self-collision avoidance
-    with the kernel's Coal queries on `threads` threads: (q per tick, the scene)."""
-    scene = wbik.CollisionScene(robot, threads=threads)
+def _talos_hands_through(robot, scene, ticks: int = 60, defer: bool = True,
+                         read: bool = False):
+    """TALOS driving its hands through each other, feet held, as a robot script ticks
+    (solver.step), under self-collision avoidance with this scene (None: none; defer: its
+    rows deferred; read: its rows and distances read after each tick). Per tick: (q, step
+    fraction[, rows' pairs, their distances]); the avoidance."""
     hands = [wbik.FrameTask(robot, f, 10.0, 0.0) for f in
              ("gripper_left_base_link", "gripper_right_base_link")]
     feet = [wbik.FrameTask(robot, f, 100.0, 100.0) for f in ("left_sole_link", "right_sole_link")]
     tasks = [*hands, *feet, wbik.ComTask(robot, 1.0), wbik.PostureTask(robot, 1e-3)]
-    solver = wbik.WeightedSolver(wbik.Stack(robot.nv, tasks, [
-        wbik.ConfigurationLimit(robot), wbik.VelocityLimit(robot),
-        wbik.CollisionAvoidance(scene)]))
+    constraints = [wbik.ConfigurationLimit(robot), wbik.VelocityLimit(robot)]
+    avoidance = None
+    if scene is not None:
+        avoidance = wbik.CollisionAvoidance(scene)
+        avoidance.defer_rows = defer
+        constraints.append(avoidance)
+    solver = wbik.WeightedSolver(wbik.Stack(robot.nv, tasks, constraints))
     conf = wbik.Configuration(robot)
     for t in tasks:
         t.set_target_from_configuration(conf)
@@ -889,8 +928,9 @@ def _talos_hands_through(robot, threads: int, ticks: int = 60):
             h.set_target(pin.SE3(h.target.rotation, p0 + [0.15 * s, side * 0.4 * s, 0.1 * s]))
         solver.step(conf, 0.01)
         assert solver.report.ok
-        out.append(conf.q.copy())
-    return np.array(out), scene
+        rows = (avoidance.labels, scene.last.d.copy()) if read else ()
+        out.append((conf.q.copy(), solver.report.step_fraction, *rows))
+    return out, avoidance
 
 
 @needs_kernel
@@ -900,11 +940,11 @@ def test_coal_queries_on_two_threads_give_the_same_run(monkeypatch, robots):
     part."""
     robot = robots("talos")
     monkeypatch.setenv("WBIK_KERNEL", "1")
-    alone, one = _talos_hands_through(robot, threads=1)
-    shared, two = _talos_hands_through(robot, threads=2)
+    one, two = (wbik.CollisionScene(robot, threads=n) for n in (1, 2))
+    alone, shared = (_talos_hands_through(robot, scene)[0] for scene in (one, two))
     assert one._compiled.threads == 1 and two._compiled.threads == 2
     assert one._compiled.worker_queries == 0 < two._compiled.worker_queries
-    assert np.array_equal(alone, shared)
+    assert all(np.array_equal(a[0], b[0]) for a, b in zip(alone, shared, strict=True))
     with pytest.raises(wbik.WbikError, match="threads must be an integer >= 1"):
         wbik.CollisionScene(robot, threads=0)
 

@@ -1240,6 +1240,19 @@ class StackKernel : public TaskRows {
   }
   static constexpr double ACTIVE_TOLERANCE = 1e-9;  // a step this near a bound holds it
 
+  // the last step's active set and guess count kept, and put back: a tick solved again
+  // (rows added) starts from the same guess and warm start as its first solve
+  void keep_guess() {
+    kept_active_ = active_;
+    kept_active_rows_ = active_rows_;
+    kept_guessed_ = guessed_;
+  }
+  void put_back_guess() {
+    active_ = kept_active_;
+    active_rows_ = kept_active_rows_;
+    guessed_ = kept_guessed_;
+  }
+
  public:
   bool guess_ = true;   // ActiveSetGuess tried first (false: daqp solves every tick)
   size_t guessed_ = 0;  // ticks the guess solved
@@ -1278,6 +1291,9 @@ class StackKernel : public TaskRows {
   std::vector<double> x_;       // solve's scratch: daqp's solution
   std::vector<int> active_;  // the last step's active bounds (-1 lower, 1 upper, 0 free)
   std::vector<std::pair<int64_t, int>> active_rows_;  // ... and rows: (key, sense), sorted
+  std::vector<int> kept_active_;  // keep_guess's
+  std::vector<std::pair<int64_t, int>> kept_active_rows_;
+  size_t kept_guessed_ = 0;
   std::vector<int> warm_;                              // daqp's starting senses (scratch)
   std::vector<int> held_rows_;   // the rows the last step held, this tick (scratch) ...
   std::vector<double> row_lam_;  // ... and the guess's multipliers
@@ -2080,6 +2096,7 @@ class CollisionNarrow {
     const size_t pairs = geometry_.collisionPairs.size();
     floor_.assign(pairs, -INFINITY);
     out_.assign(pairs, 0);
+    kept_guess_.assign(pairs, 0);
     for (const pinocchio::CollisionPair &ids : geometry_.collisionPairs)
       shapes_.push_back(
           geometry_.geometryObjects[ids.first].geometry->getObjectType() == coal::OT_GEOM &&
@@ -2122,6 +2139,24 @@ class CollisionNarrow {
     std::vector<double> d, pa, pb, n, rows;  // K, K x 3 (three), K x nv, row-major
     size_t nv = 0;
     size_t size() const { return pair.size(); }
+    // the entries in pair order (appended ones after a pass's)
+    void sort_by_pair() {
+      const size_t K = size();
+      if (std::is_sorted(pair.begin(), pair.end())) return;
+      std::vector<size_t> order(K);
+      for (size_t i = 0; i < K; ++i) order[i] = i;
+      std::sort(order.begin(), order.end(), [&](size_t i, size_t j) { return pair[i] < pair[j]; });
+      const Found was = *this;
+      for (size_t i = 0; i < K; ++i) {
+        const size_t k = order[i];
+        pair[i] = was.pair[k];
+        d[i] = was.d[k];
+        std::copy_n(&was.pa[3 * k], 3, &pa[3 * i]);
+        std::copy_n(&was.pb[3 * k], 3, &pb[3 * i]);
+        std::copy_n(&was.n[3 * k], 3, &n[3 * i]);
+        std::copy_n(&was.rows[nv * k], nv, &rows[nv * i]);
+      }
+    }
     // (pair, d, p_a, p_b, n, rows) as new arrays
     nb::tuple arrays() const {
       const size_t K = size();
@@ -2140,7 +2175,24 @@ class CollisionNarrow {
     }
   };
 
-  void near_into(const Data &data, double below, Found &out) {
+  // A pair in range at a pass that left out its row (CollisionDamper): a lower bound of its
+  // distance there, and its geometries' placements then (to compute it later if asked).
+  struct Deferred {
+    pinocchio::PairIndex pair;
+    double lower;
+    pinocchio::SE3 a, b;
+  };
+  // Which pairs in range a pass defers: those at least `least` apart (by their coherence
+  // bound, lower) whose row lets them close by allowed(lower) = slope (lower - aim), more
+  // than twice what their geometries moved at the last pass. Whether the step closes them
+  // by more is checked after the solve (closing).
+  struct Deferral {
+    double slope = 0, aim = 0, least = INFINITY;
+    std::vector<Deferred> pairs;
+    double allowed(double lower) const { return slope * (lower - aim); }
+  };
+
+  void near_into(const Data &data, double below, Found &out, Deferral *deferral = nullptr) {
     const double start = now();
     pinocchio::updateGeometryPlacements(model_, data, geometry_, gdata_);
     const double jump = advance();
@@ -2158,7 +2210,7 @@ class CollisionNarrow {
       candidates_.erase(std::unique(candidates_.begin(), candidates_.end()), candidates_.end());
     }
     seconds_[0] += now() - start;
-    scan(data, candidates_, below, out);
+    scan(data, candidates_, below, out, deferral);
   }
 
   // seconds spent so far in: the placements and the broad phase (near), the narrow phase
@@ -2193,17 +2245,22 @@ class CollisionNarrow {
 
   // operator()'s pass into `out` (see there)
   void scan(const Data &data, const std::vector<Eigen::Index> &candidates, double below,
-            Found &out) {
+            Found &out, Deferral *deferral = nullptr) {
     const double start = now();
+    if (deferral != nullptr) deferral->pairs.clear();
     skipped_ = tested_ = 0;
     candidates_seen_ = candidates.size();
     checked_.clear();  // (a new pass: no trial placements of limit_step yet)
     queried_.clear();
     for (Eigen::Index k : candidates) {
       const pinocchio::PairIndex pair = checked_pair(k);
-      if (coherent_ && stays_above_since(pair, below)) {
-        ++skipped_;
-        continue;
+      if (coherent_) {
+        const double lower = coherent_lower(pair, below);
+        if (lower >= below) {
+          ++skipped_;
+          continue;
+        }
+        if (deferral != nullptr && defers(pair, lower, *deferral)) continue;
       }
       queried_.push_back(pair);
     }
@@ -2230,19 +2287,87 @@ class CollisionNarrow {
       Eigen::Map<Eigen::Vector3d>(&out.pa[3 * i]) = r.nearest_points[0];
       Eigen::Map<Eigen::Vector3d>(&out.pb[3 * i]) = r.nearest_points[1];
       Eigen::Map<Eigen::Vector3d>(&out.n[3 * i]) = r.normal;
-      add_row(&out.rows[i * nv], data, joint_b_[found_[i]], r.nearest_points[1], r.normal, 1.0);
-      add_row(&out.rows[i * nv], data, joint_a_[found_[i]], r.nearest_points[0], r.normal, -1.0);
+      add_rows(&out.rows[i * nv], data.J, found_[i]);
     }
     seconds_[2] += now() - rows_start;
   }
+
+  // Each joint's spatial velocity (world frame, at the origin) under the step dq, J the
+  // joint Jacobians (Data.J): what closing reads.
+  void joint_motions(const Data::Matrix6x &J, const double *dq) {
+    joint_motion_.resize(model_.njoints);
+    joint_motion_[0].setZero();
+    const Eigen::Map<const Eigen::VectorXd> v(dq, model_.nv);
+    for (pinocchio::JointIndex j = 1; j < pinocchio::JointIndex(model_.njoints); ++j) {
+      const int at = model_.idx_vs[j], n = model_.nvs[j];
+      joint_motion_[j] = joint_motion_[model_.parents[j]] + J.middleCols(at, n) * v.segment(at, n);
+    }
+  }
+  // the joint motions of the step dq (J: Data.J at the present placements) kept: what the
+  // next pass's deferral expects of its step
+  void remember_motions(const Data::Matrix6x &J, const double *dq) {
+    joint_motions(J, dq);
+    last_motion_ = joint_motion_;
+  }
+
+  // To first order, at most how much the step of joint motions V closes a deferred pair
+  // (its row's n . (v_b(p_b) - v_a(p_a)), the witness points unknown): how far any point of
+  // either geometry moves, or how far any point of one moves relative to the other (where
+  // p_b - p_a = d n, the row is n . (v_b - v_a)(p_b), and as well at p_a: the motion the two
+  // share, a base's, drops out).
+  double closing(const Deferred &p, const std::vector<Eigen::Matrix<double, 6, 1>> &V) const {
+    const pinocchio::CollisionPair &ids = geometry_.collisionPairs[p.pair];
+    const Eigen::Matrix<double, 6, 1> &Va = V[joint_a_[p.pair]], &Vb = V[joint_b_[p.pair]];
+    const Eigen::Matrix<double, 6, 1> relative = Vb - Va;
+    const Extent &ea = extent_[ids.first], &eb = extent_[ids.second];
+    const Eigen::Vector3d ca = p.a.act(ea.centre), cb = p.b.act(eb.centre);
+    return std::min({point_speed(Va, ca, ea.radius) + point_speed(Vb, cb, eb.radius),
+                     point_speed(relative, ca, ea.radius), point_speed(relative, cb, eb.radius)});
+  }
+  double closing(const Deferred &p) const { return closing(p, joint_motion_); }
+
+  // A deferred pair's distance at its placements (the present ones put back after); when
+  // below `below`, its entry (rows from J) appended to out. Whether it was.
+  bool resolve(const Deferred &p, const Data::Matrix6x &J, double below, Found &out) {
+    const pinocchio::CollisionPair &ids = geometry_.collisionPairs[p.pair];
+    const pinocchio::SE3 a = gdata_.oMg[ids.first], b = gdata_.oMg[ids.second];
+    gdata_.oMg[ids.first] = p.a;
+    gdata_.oMg[ids.second] = p.b;
+    const double d = distance(p.pair, below);
+    gdata_.oMg[ids.first] = a;
+    gdata_.oMg[ids.second] = b;
+    if (!(d < below)) return false;
+    const coal::DistanceResult &r = gdata_.distanceResults[p.pair];
+    const size_t nv = size_t(model_.nv);
+    out.nv = nv;
+    out.pair.push_back(Eigen::Index(p.pair));
+    out.d.push_back(r.min_distance);
+    for (int i = 0; i < 3; ++i) {
+      out.pa.push_back(r.nearest_points[0][i]);
+      out.pb.push_back(r.nearest_points[1][i]);
+      out.n.push_back(r.normal[i]);
+    }
+    out.rows.resize(out.rows.size() + nv, 0.0);
+    add_rows(&out.rows[out.rows.size() - nv], J, p.pair);
+    return true;
+  }
+
+  // whether the last limit checked one of these pairs
+  bool checked_any(const std::vector<Deferred> &pairs) const {
+    for (const Deferred &p : pairs)
+      if (std::find(checked_.begin(), checked_.end(), Eigen::Index(p.pair)) != checked_.end())
+        return true;
+    return false;
+  }
+  // the geometry placements put back at q after a limit
+  void put_back() { gdata_.oMg = at_q_; }
 
   // What a pass's Coal queries found of a pair not proven out of range (it touches only the
   // pair's own results and coherence state, so pairs run in parallel)
   enum Outcome : char { OUT, TESTED, FOUND };
   Outcome query(pinocchio::PairIndex pair, double below) {
     if (!coherent_)  // the Python path's calls: Coal's margin test, then its distance
-      return pinocchio::computeCollision(geometry_, gdata_, pair) &&
-                     pinocchio::computeDistance(geometry_, gdata_, pair).min_distance < below
+      return pinocchio::computeCollision(geometry_, gdata_, pair) && distance(pair, below) < below
                  ? FOUND
                  : OUT;
     const pinocchio::CollisionPair &ids = geometry_.collisionPairs[pair];
@@ -2271,14 +2396,24 @@ class CollisionNarrow {
     return outcome;
   }
 
-  // Whether temporal coherence proves the pair at or above `level` at the present
-  // placements: first by the odometers (the sum of its geometries' moves pass by pass bounds
-  // their move since it was placed, by the triangle inequality: one subtraction), then by
-  // the placements themselves (stays_above, tighter).
-  bool stays_above_since(pinocchio::PairIndex pair, double level) const {
+  // Temporal coherence's lower bound of the pair's distance at the present placements: its
+  // floor less how far its geometries moved since it was placed, first by the odometers
+  // (the sum of its geometries' moves pass by pass bounds their move since, by the triangle
+  // inequality: one subtraction) when that proves `level`, else by the placements
+  // themselves (lower_bound, tighter). When the placements prove `level`, they become the
+  // pair's reference, its floor that bound, so that the next passes' odometer test does.
+  double coherent_lower(pinocchio::PairIndex pair, double level) {
     const pinocchio::CollisionPair &ids = geometry_.collisionPairs[pair];
-    const double travel = odometer_[ids.first] + odometer_[ids.second] - odometer_at_[pair];
-    return travel <= floor_[pair] - level || stays_above(pair, level);
+    const double odometers = odometer_[ids.first] + odometer_[ids.second];
+    const double travel = odometers - odometer_at_[pair];
+    if (travel <= floor_[pair] - level) return floor_[pair] - travel;
+    const double lower = lower_bound(pair, level);
+    if (lower >= level) {
+      floor_[pair] = lower;
+      placed_[pair] = Placed{gdata_.oMg[ids.first], gdata_.oMg[ids.second]};
+      odometer_at_[pair] = odometers;
+    }
+    return lower;
   }
 
   size_t skipped() const { return skipped_; }
@@ -2454,16 +2589,20 @@ class CollisionNarrow {
     });
   }
 
-  // Coal's distance of a pair at the present placements, its GJK warm start put back as it
-  // was unless the distance is below `keep` (a pair within range keeps it, as the Python
-  // path's; a pair out of range, or a trial placement, must not start the next tick's: the
-  // Python path's pair_distances)
+  // Coal's distance of a pair at the present placements. Its GJK warm start changes once:
+  // the first time the pair is found below `keep` (within range) it keeps the guess that
+  // computation ended with; every other computation puts it back (a trial placement's
+  // too). So once a pair has been in range its distance and witness points are a function
+  // of its placements alone, whichever passes computed it since: a deferred pair computed
+  // late gets the numbers of a pass without deferral, the Python path's (its _narrow).
   double distance(pinocchio::PairIndex pair, double keep = -INFINITY) {
     coal::DistanceRequest &request = gdata_.distanceRequests[pair];
     const coal::Vec3s guess = request.cached_gjk_guess;
     const coal::support_func_guess_t support_guess = request.cached_support_func_guess;
     const double d = pinocchio::computeDistance(geometry_, gdata_, pair).min_distance;
-    if (!(d < keep)) {
+    if (d < keep && !kept_guess_[pair]) {
+      kept_guess_[pair] = 1;
+    } else {
       request.cached_gjk_guess = guess;
       request.cached_support_func_guess = support_guess;
     }
@@ -2488,11 +2627,56 @@ class CollisionNarrow {
   }
 
   // row += sign n . v(p) over the columns that move `joint` (the universe: none)
-  void add_row(double *row, const Data &data, Eigen::Index joint, const Eigen::Vector3d &p,
+  void add_row(double *row, const Data::Matrix6x &J, Eigen::Index joint, const Eigen::Vector3d &p,
                const Eigen::Vector3d &n, double sign) const {
     Eigen::Matrix<double, 6, 1> w;
     w << n, p.cross(n);
-    for (Eigen::Index c : columns_[joint]) row[c] += sign * w.dot(data.J.col(c));
+    for (Eigen::Index c : columns_[joint]) row[c] += sign * w.dot(J.col(c));
+  }
+  // a pair's distance row from Coal's last result for it: n . (v_b(p_b) - v_a(p_a))
+  void add_rows(double *row, const Data::Matrix6x &J, pinocchio::PairIndex pair) const {
+    const coal::DistanceResult &r = gdata_.distanceResults[pair];
+    add_row(row, J, joint_b_[pair], r.nearest_points[1], r.normal, 1.0);
+    add_row(row, J, joint_a_[pair], r.nearest_points[0], r.normal, -1.0);
+  }
+
+  // Whether a pass defers the pair at least `lower` apart (Deferral), then recorded there.
+  bool defers(pinocchio::PairIndex pair, double lower, Deferral &deferral) {
+    // (a pair not yet in range would keep its warm start when computed late: not deferred)
+    if (!(lower >= deferral.least) || !kept_guess_[pair] ||
+        last_motion_.size() != size_t(model_.njoints))
+      return false;
+    const pinocchio::CollisionPair &ids = geometry_.collisionPairs[pair];
+    const Deferred p{pair, lower, gdata_.oMg[ids.first], gdata_.oMg[ids.second]};
+    // (twice the last step's closing: room for the new step to differ)
+    if (!(2.0 * closing(p, last_motion_) <= deferral.allowed(lower))) return false;
+    deferral.pairs.push_back(p);
+    return true;
+  }
+
+  // A lower bound of the pair's distance at the present placements: its floor, less the
+  // least bound of how far it moved since it was placed (the odometers', or moved_less's:
+  // their bounds in the other's frame only when the one in the world does not prove `level`).
+  double lower_bound(pinocchio::PairIndex pair, double level = INFINITY) const {
+    const pinocchio::CollisionPair &ids = geometry_.collisionPairs[pair];
+    const pinocchio::SE3 &Ma = gdata_.oMg[ids.first], &Mb = gdata_.oMg[ids.second];
+    const Extent &ea = extent_[ids.first], &eb = extent_[ids.second];
+    const Placed &last = placed_[pair];
+    double travel = std::min(odometer_[ids.first] + odometer_[ids.second] - odometer_at_[pair],
+                             moved(Ma, last.a, ea) + moved(Mb, last.b, eb));
+    if (floor_[pair] - travel >= level) return floor_[pair] - travel;
+    travel = std::min({travel, moved(Ma.actInv(Mb), last.a.actInv(last.b), eb),
+                       moved(Mb.actInv(Ma), last.b.actInv(last.a), ea)});
+    return floor_[pair] - travel;
+  }
+
+  // under the spatial velocity V (world frame, at the origin), how fast any point within r
+  // of c moves, at most: |v + w x c| + |w| r
+  static double point_speed(const Eigen::Matrix<double, 6, 1> &V, const Eigen::Vector3d &c,
+                            double r) {
+    const Eigen::Vector3d w = V.tail<3>();
+    const double turn = w.norm();
+    return (V.head<3>() + w.cross(c)).norm() + (turn == 0 ? 0.0 : turn * r);
   }
 
   struct Placed {  // a pair's geometry placements when its distance was last computed
@@ -2583,11 +2767,14 @@ class CollisionNarrow {
   std::vector<Extent> extent_;  // per geometry
   std::vector<double> floor_;   // per pair: a lower bound of its distance at placed_ (m)
   std::vector<char> out_;       // per pair: out of range when last computed
+  std::vector<char> kept_guess_;  // per pair: its GJK warm start kept (see distance)
   std::vector<char> shapes_;    // per pair: both geometries shapes (no mesh, height field, octree)
   std::vector<Placed> placed_;  // per pair
   std::vector<pinocchio::SE3> seen_;  // per geometry: its placement at the last pass
   std::vector<double> odometer_;      // per geometry: the sum of its moves pass by pass (m)
   std::vector<double> odometer_at_;   // per pair: its geometries' odometers at placed_
+  std::vector<Eigen::Matrix<double, 6, 1>> last_motion_;  // per joint (remember_motions)
+  std::vector<Eigen::Matrix<double, 6, 1>> joint_motion_;  // per joint (joint_motions)
   size_t skipped_ = 0;          // candidates of the last call left out by coherence, ...
   size_t tested_ = 0;           // ... by Coal's margin test alone
   size_t candidates_seen_ = 0;  // the last call's candidates
@@ -2642,37 +2829,100 @@ class CollisionDamper {
   }
 
   // This tick's rows at `data`'s kinematics: from a new narrow pass (fresh), or from the
-  // scene's last one (at this very configuration).
+  // scene's last one (at this very configuration). A new pass defers the rows that cannot
+  // bind a step moving their geometries about as far as the last pass did (Deferral);
+  // whether the step found does bind them is checked after the solve (resolve_closing).
   void write(const Data &data, double dt, bool fresh) {
-    if (fresh)
-      narrow_.near_into(data, influence_, found_);
-    else
+    dt_ = dt;
+    deferral_.pairs.clear();
+    if (fresh) {
+      deferral_.slope = dt * gain_ / (influence_ - aim_);
+      deferral_.aim = aim_;
+      deferral_.least = std::max(near_, aim_);  // (the step check's near pairs: computed)
+      narrow_.near_into(data, influence_, found_, defer_ ? &deferral_ : nullptr);
+    } else {
       found_ = narrow_.last();
-    const size_t K = found_.size();
-    lower_.resize(K);
-    upper_.resize(K, NO_BOUND);  // (every row's: no upper bound)
-    keys_.resize(K);
-    for (size_t i = 0; i < K; ++i) {
-      lower_[i] = damper_at(found_.d[i], 0.0, dt, gain_, aim_, hold_, safety_, influence_);
-      keys_[i] = (slot_ << 32) + int64_t(found_.pair[i]);
     }
+    deferred_ = deferral_.pairs.size();
+    if (deferred_ > 0) J_ = data.J;
+    bounds();
+  }
+
+  // After a solve: the deferred pairs the step dq may close by more than their rows allow
+  // (to first order, closing) computed, their rows (those within range) added. Whether
+  // rows were added (the tick must be solved again).
+  bool resolve_closing(const double *dq) {
+    if (deferral_.pairs.empty()) return false;
+    narrow_.joint_motions(J_, dq);
+    bool added = false;
+    auto &pairs = deferral_.pairs;
+    for (size_t i = 0; i < pairs.size();) {
+      if (narrow_.closing(pairs[i]) <= deferral_.allowed(pairs[i].lower)) {
+        ++i;
+        continue;
+      }
+      added |= narrow_.resolve(pairs[i], J_, influence_, found_);
+      pairs.erase(pairs.begin() + Eigen::Index(i));
+      ++resolved;
+    }
+    if (added) {
+      bounds();
+      ++solved_again;
+    }
+    return added;
+  }
+
+  // the step's joint motions, for the next pass's deferral
+  void remember_motions(const Data &data, const double *dq) {
+    if (defer_) narrow_.remember_motions(data.J, dq);
+  }
+
+  // Every deferred pair computed, its row added: the rows as a pass without deferral finds
+  // them (what found and lower give, and elastic mode takes).
+  void complete() {
+    if (deferral_.pairs.empty()) return;
+    for (const auto &p : deferral_.pairs) narrow_.resolve(p, J_, influence_, found_);
+    deferral_.pairs.clear();
+    bounds();
   }
 
   // the fraction of the step dq from q that limit_step keeps, over this tick's pairs (every
-  // other pair out of range)
+  // other pair out of range; a deferred one at least its lower bound apart, computed when
+  // the step check takes it: the very fraction of a pass without deferral)
   double limit(const double *q, const double *dq) {
-    return narrow_.limit(q, dq, found_.pair.data(), found_.d.data(), found_.size(), near_,
-                         floor_, influence_);
+    if (deferral_.pairs.empty()) return limit_found(q, dq);
+    given_pairs_.assign(found_.pair.begin(), found_.pair.end());
+    given_d_.assign(found_.d.begin(), found_.d.end());
+    for (const auto &p : deferral_.pairs) {
+      given_pairs_.push_back(Eigen::Index(p.pair));
+      given_d_.push_back(p.lower);
+    }
+    const double fraction = narrow_.limit(q, dq, given_pairs_.data(), given_d_.data(),
+                                          given_pairs_.size(), near_, floor_, influence_);
+    if (!narrow_.checked_any(deferral_.pairs)) return fraction;
+    narrow_.put_back();
+    complete();
+    return limit_found(q, dq);
   }
 
   size_t size() const { return found_.size(); }
+  // how many pairs in range the last write deferred
+  size_t deferred() const { return deferred_; }
+  // so far: deferred pairs computed after a solve (the step might close them more than
+  // their rows allow), and ticks solved again with rows so added
+  size_t resolved = 0, solved_again = 0;
   const double *rows() const { return found_.rows.data(); }
   const double *lower() const { return lower_.data(); }
   const double *upper() const { return upper_.data(); }
   const int64_t *keys() const { return keys_.data(); }
-  // the last tick's (pair, d, p_a, p_b, n, rows) and its lower bounds, as new arrays
-  nb::tuple found() const { return found_.arrays(); }
-  nb::object lower_array() const {
+  // the last tick's (pair, d, p_a, p_b, n, rows) and its lower bounds, as new arrays (every
+  // pair in range: see complete)
+  nb::tuple found() {
+    complete();
+    return found_.arrays();
+  }
+  nb::object lower_array() {
+    complete();
     double *out;
     nb::object result = new_vector(lower_.size(), out);
     std::copy(lower_.begin(), lower_.end(), out);
@@ -2682,13 +2932,40 @@ class CollisionDamper {
   bool checked() const { return narrow_.checked() > 0; }
 
  private:
+  // the damper's bounds and keys of found_'s rows, in pair order
+  void bounds() {
+    found_.sort_by_pair();
+    const size_t K = found_.size();
+    lower_.resize(K);
+    upper_.assign(K, NO_BOUND);  // (every row's: no upper bound)
+    keys_.resize(K);
+    for (size_t i = 0; i < K; ++i) {
+      lower_[i] = damper_at(found_.d[i], 0.0, dt_, gain_, aim_, hold_, safety_, influence_);
+      keys_[i] = (slot_ << 32) + int64_t(found_.pair[i]);
+    }
+  }
+
+  double limit_found(const double *q, const double *dq) {
+    return narrow_.limit(q, dq, found_.pair.data(), found_.d.data(), found_.size(), near_,
+                         floor_, influence_);
+  }
+
   nb::object narrow_obj_;  // kept alive
   CollisionNarrow &narrow_;
   int64_t slot_;
   double gain_, aim_, hold_, safety_, influence_, near_, floor_;
+  double dt_ = 0;
   CollisionNarrow::Found found_;
   std::vector<double> lower_, upper_;
   std::vector<int64_t> keys_;
+  CollisionNarrow::Deferral deferral_;
+  size_t deferred_ = 0;
+  Data::Matrix6x J_;  // the joint Jacobians at the pass, for the deferred pairs' rows
+  std::vector<Eigen::Index> given_pairs_;  // scratch: limit's pairs ...
+  std::vector<double> given_d_;            // ... and their distances (or lower bounds)
+
+ public:
+  bool defer_ = true;  // whether a new pass defers rows (false: every row written)
 };
 
 // A collision tick in one call: the damper's rows written at conf (see CollisionDamper),
@@ -2707,16 +2984,26 @@ nb::object StackKernel::step_collisions(nb::handle conf, double dt, Daqp &daqp, 
     seconds_[phase] += t - clock;
     clock = t;
   };
-  rows.write(use(conf), dt, fresh);
+  const Data &data = use(conf);
+  rows.write(data, dt, fresh);
   lap(0);
   build(conf, dt);
   lap(1);
-  const size_t K = rows.size();
   fraction_ = 1.0;
-  last_flag_ = solve_built(daqp, rows.rows(), rows.lower(), rows.upper(), K, K, rank_tolerance,
-                           dq.data(), rows.keys());
+  if (rows.deferred() > 0) keep_guess();
+  for (bool again = true; again;) {  // (again: rows a deferred pair needs after all)
+    const size_t K = rows.size();
+    last_flag_ = solve_built(daqp, rows.rows(), rows.lower(), rows.upper(), K, K,
+                             rank_tolerance, dq.data(), rows.keys());
+    again = last_flag_ > 0 && rows.resolve_closing(dq.data());
+    if (again) put_back_guess();  // (the next solve starts as this one did)
+  }
   lap(2);
-  if (last_flag_ <= 0) return nb::none();
+  if (last_flag_ <= 0) {
+    rows.complete();  // (the caller's elastic mode takes every row)
+    return nb::none();
+  }
+  rows.remember_motions(data, dq.data());
   Values q = values(conf.attr("q"), size_t(model_->nq), "q");
   fraction_ = rows.limit(q.data(), dq.data());
   if (fraction_ < 1.0)
@@ -2791,7 +3078,11 @@ NB_MODULE(_kernel, m) {
            nb::arg("safety"), nb::arg("influence"), nb::arg("near"), nb::arg("floor"))
       .def("found", &CollisionDamper::found)
       .def("lower", &CollisionDamper::lower_array)
-      .def_prop_ro("checked", &CollisionDamper::checked);
+      .def_prop_ro("checked", &CollisionDamper::checked)
+      .def_prop_ro("deferred", &CollisionDamper::deferred)
+      .def_rw("defer", &CollisionDamper::defer_)
+      .def_ro("resolved", &CollisionDamper::resolved)
+      .def_ro("solved_again", &CollisionDamper::solved_again);
   nb::class_<IKStep>(m, "IKStep")
       .def(nb::init<Values, std::vector<Eigen::Index>, Values, Values, double, double>(),
            nb::arg("sqrt_w"), nb::arg("q_of_v"), nb::arg("lower"), nb::arg("upper"),

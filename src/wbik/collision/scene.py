@@ -200,6 +200,7 @@ class CollisionScene:
         self._extent = None  # (centres, radii) of the geometries, made on first use
         self._last: Distances | None = None
         self._pending = None  # the kernel object holding the last distances, read on demand
+        self._kept_guess: dict[int, tuple] = {}  # per pair: its kept GJK warm start (_narrow)
 
     @property
     def compiled(self) -> bool:
@@ -368,7 +369,19 @@ class CollisionScene:
         geometry, gdata, distance = self.geometry, self.geometry_data, pin.computeDistance
         found = []
         for k in candidates:
+            # A pair's GJK warm start changes once, at its first distance within range (as
+            # the kernel's CollisionNarrow.distance): a function of its placements since
+            request, kept = gdata.distanceRequests[k], self._kept_guess.get(k)
+            if kept is None:
+                before = request.cached_gjk_guess.copy(), request.cached_support_func_guess.copy()
             result = distance(geometry, gdata, k)
+            if kept is not None:
+                request.cached_gjk_guess, request.cached_support_func_guess = kept
+            elif result.min_distance < below:
+                self._kept_guess[k] = (request.cached_gjk_guess.copy(),
+                                       request.cached_support_func_guess.copy())
+            else:
+                request.cached_gjk_guess, request.cached_support_func_guess = before
             if result.min_distance < below:
                 found.append((k, result.min_distance, result.getNearestPoint1(),
                               result.getNearestPoint2(), result.normal))
@@ -410,9 +423,5 @@ class CollisionScene:
 
     def all_distances(self, conf: Configuration) -> np.ndarray:
         """Every watched pair's signed distance at conf (no broad phase; for checks)."""
-        gdata = self.geometry_data
         self._place_obstacles()
-        pin.updateGeometryPlacements(self.model, conf.data, self.geometry, gdata)
-        pin.computeDistances(self.geometry, gdata)
-        self._cache_key = None
-        return np.array([r.min_distance for r in gdata.distanceResults])
+        return self.pair_distances(conf, range(len(self.pairs)))

@@ -53,7 +53,12 @@ def damper_lower(d: np.ndarray, approach: np.ndarray, dt: float, gain: float, ai
 
 
 class CollisionAvoidance:
-    """Inequality rows that keep every watched pair of ``scene`` at least d_s apart."""
+    """Inequality rows that keep every watched pair of ``scene`` at least d_s apart.
+
+    ``defer_rows`` (default True): on the kernel path, a tick that finds its pairs itself
+    leaves out the rows that cannot bind its step (proven after the solve; see
+    docs/kernel.md): the same step, the same reports. False: every row, always (to compare).
+    """
 
     kind = "inequality"
     relaxable = True
@@ -70,6 +75,7 @@ class CollisionAvoidance:
         self._compiled = self._compiled_key = None  # compiled_rows' CollisionDamper, its key
         self._upper = np.zeros(0)  # +inf, as many as the rows (a view of it)
         self._stale = None  # the CollisionDamper whose rows were the last tick's, unread
+        self.defer_rows = True
 
     @property
     def gain(self) -> float:
@@ -128,11 +134,13 @@ class CollisionAvoidance:
         if fresh is None:
             return None
         ds, di = scene.safety_distance, scene.influence_distance
-        key = (slot, self.gain, ds, di)  # (the damper holds them: made anew when one changes)
+        # (the damper holds them: made anew when one changes)
+        key = (slot, self.gain, ds, di, self.defer_rows)
         if key != self._compiled_key:
             self._compiled = kernel.compiled.CollisionDamper(
                 scene._compiled, slot, self.gain, self.aim, ds - STEP_TOLERANCE, ds, di,
                 ds + CHECK_BAND, ds - STEP_TOLERANCE)
+            self._compiled.defer = bool(self.defer_rows)
             self._compiled_key = key
         return self._compiled, fresh
 
