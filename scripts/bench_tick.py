@@ -315,13 +315,17 @@ def cost_split(name: str, backend: str, ticks: int, warmup: int) -> dict:
         return _python_cost_split(bench, ticks, warmup)
     kernel, narrow = stack._kernel, scene._compiled
     tick0, narrow0 = kernel.seconds, narrow.seconds
+    damper = stack._collisions._compiled
+    solved0 = damper.solved_again
     counts = []
+    # (the pair counts read before scene.last: reading it computes the deferred pairs)
     total = _run_ticks(bench, ticks, warmup, lambda: counts.append(
-        (narrow.candidates, narrow.skipped, narrow.tested, len(scene.last), narrow.at_risk)))
+        (narrow.candidates, narrow.skipped, narrow.tested, damper.deferred, narrow.at_risk,
+         len(scene.last))))
     tick = [b - a for a, b in zip(tick0, kernel.seconds)]
     phases = [b - a for a, b in zip(narrow0, narrow.seconds)]
     us = lambda s: 1e6 * s / ticks  # noqa: E731
-    candidates, skipped, tested, found, at_risk = np.mean(counts, axis=0)
+    candidates, skipped, tested, deferred, at_risk, found = np.mean(counts, axis=0)
     return {
         "tick": us(total),
         "kernel's one call": us(sum(tick)),
@@ -337,6 +341,8 @@ def cost_split(name: str, backend: str, ticks: int, warmup: int) -> dict:
         "  left out by coherence": skipped,
         "  left out by Coal's margin test": tested,
         "pairs within d_i per tick (mean)": found,
+        "  rows left out (cannot bind the step)": deferred,
+        "  ticks solved again (one might)": (damper.solved_again - solved0) / ticks,
         "  step check's pairs beyond the near ones": at_risk,
     }
 
@@ -495,7 +501,7 @@ def run_collisions(args) -> None:
         split = cost_split(name, backend, ticks, args.warmup)
         print("  wbik+coll cost split (instrumented run, mean us per tick):")
         for key, value in split.items():
-            if "per tick" in key or key.strip().startswith("left out"):
+            if "per tick" in key or key.strip().startswith(("left out", "rows", "ticks")):
                 print(f"    {key:<40} {value:8.2f}")
             else:
                 print(f"    {key:<40} {value:8.1f}")

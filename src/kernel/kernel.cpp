@@ -2900,6 +2900,7 @@ class CollisionDamper {
     const double fraction = narrow_.limit(q, dq, given_pairs_.data(), given_d_.data(),
                                           given_pairs_.size(), near_, floor_, influence_);
     if (!narrow_.checked_any(deferral_.pairs)) return fraction;
+    ++rechecked;
     narrow_.put_back();
     complete();
     return limit_found(q, dq);
@@ -2910,7 +2911,7 @@ class CollisionDamper {
   size_t deferred() const { return deferred_; }
   // so far: deferred pairs computed after a solve (the step might close them more than
   // their rows allow), and ticks solved again with rows so added
-  size_t resolved = 0, solved_again = 0;
+  size_t resolved = 0, solved_again = 0, rechecked = 0;
   const double *rows() const { return found_.rows.data(); }
   const double *lower() const { return lower_.data(); }
   const double *upper() const { return upper_.data(); }
@@ -3082,7 +3083,8 @@ NB_MODULE(_kernel, m) {
       .def_prop_ro("deferred", &CollisionDamper::deferred)
       .def_rw("defer", &CollisionDamper::defer_)
       .def_ro("resolved", &CollisionDamper::resolved)
-      .def_ro("solved_again", &CollisionDamper::solved_again);
+      .def_ro("solved_again", &CollisionDamper::solved_again)
+      .def_ro("rechecked", &CollisionDamper::rechecked);
   nb::class_<IKStep>(m, "IKStep")
       .def(nb::init<Values, std::vector<Eigen::Index>, Values, Values, double, double>(),
            nb::arg("sqrt_w"), nb::arg("q_of_v"), nb::arg("lower"), nb::arg("upper"),
