@@ -2175,17 +2175,17 @@ class CollisionNarrow {
     }
   };
 
-  // A pair in range at a pass that left out its row (CollisionDamper): a lower bound of its
-  // distance there, and its geometries' placements then (to compute it later if asked).
+  // A pair a pass left without its row (CollisionDamper), not proven out of range: a lower
+  // bound of its distance there, and its geometries' placements then (to compute it later).
   struct Deferred {
     pinocchio::PairIndex pair;
     double lower;
     pinocchio::SE3 a, b;
   };
-  // Which pairs in range a pass defers: those at least `least` apart (by their coherence
-  // bound, lower) whose row lets them close by allowed(lower) = slope (lower - aim), more
-  // than twice what their geometries moved at the last pass. Whether the step closes them
-  // by more is checked after the solve (closing).
+  // Which pairs a pass defers: those in range once before, at least `least` apart by their
+  // coherence bound `lower`, whose row lets them close by allowed(lower) = slope (lower -
+  // aim), at least twice what the last tick's step closed them by (closes_within). Whether the
+  // new step closes them by more is checked after the solve.
   struct Deferral {
     double slope = 0, aim = 0, least = INFINITY;
     std::vector<Deferred> pairs;
@@ -2293,7 +2293,7 @@ class CollisionNarrow {
   }
 
   // Each joint's spatial velocity (world frame, at the origin) under the step dq, J the
-  // joint Jacobians (Data.J): what closing reads.
+  // joint Jacobians (Data.J): what closes_within reads.
   void joint_motions(const Data::Matrix6x &J, const double *dq) {
     joint_motion_.resize(model_.njoints);
     joint_motion_[0].setZero();
@@ -2310,21 +2310,26 @@ class CollisionNarrow {
     last_motion_ = joint_motion_;
   }
 
-  // To first order, at most how much the step of joint motions V closes a deferred pair
-  // (its row's n . (v_b(p_b) - v_a(p_a)), the witness points unknown): how far any point of
-  // either geometry moves, or how far any point of one moves relative to the other (where
-  // p_b - p_a = d n, the row is n . (v_b - v_a)(p_b), and as well at p_a: the motion the two
-  // share, a base's, drops out).
-  double closing(const Deferred &p, const std::vector<Eigen::Matrix<double, 6, 1>> &V) const {
+  // Whether, to first order, the step of joint motions V closes a deferred pair by at most
+  // `most` (its row's n . (v_b(p_b) - v_a(p_a)) >= -most, the witness points unknown): when
+  // no point of one geometry moves by more relative to the other (where p_b - p_a = d n,
+  // the row is n . (v_b - v_a)(p_b), and as well at p_a: the motion the two share, a
+  // base's, drops out), or no point of either moves by more than its share.
+  bool closes_within(const Deferred &p, const std::vector<Eigen::Matrix<double, 6, 1>> &V,
+                     double most) const {
     const pinocchio::CollisionPair &ids = geometry_.collisionPairs[p.pair];
     const Eigen::Matrix<double, 6, 1> &Va = V[joint_a_[p.pair]], &Vb = V[joint_b_[p.pair]];
     const Eigen::Matrix<double, 6, 1> relative = Vb - Va;
     const Extent &ea = extent_[ids.first], &eb = extent_[ids.second];
-    const Eigen::Vector3d ca = p.a.act(ea.centre), cb = p.b.act(eb.centre);
-    return std::min({point_speed(Va, ca, ea.radius) + point_speed(Vb, cb, eb.radius),
-                     point_speed(relative, ca, ea.radius), point_speed(relative, cb, eb.radius)});
+    const Eigen::Vector3d cb = p.b.act(eb.centre);
+    if (point_speed(relative, cb, eb.radius) <= most) return true;
+    const Eigen::Vector3d ca = p.a.act(ea.centre);
+    return point_speed(relative, ca, ea.radius) <= most ||
+           point_speed(Va, ca, ea.radius) + point_speed(Vb, cb, eb.radius) <= most;
   }
-  double closing(const Deferred &p) const { return closing(p, joint_motion_); }
+  bool closes_within(const Deferred &p, double most) const {
+    return closes_within(p, joint_motion_, most);
+  }
 
   // A deferred pair's distance at its placements (the present ones put back after); when
   // below `below`, its entry (rows from J) appended to out. Whether it was.
@@ -2649,7 +2654,7 @@ class CollisionNarrow {
     const pinocchio::CollisionPair &ids = geometry_.collisionPairs[pair];
     const Deferred p{pair, lower, gdata_.oMg[ids.first], gdata_.oMg[ids.second]};
     // (twice the last step's closing: room for the new step to differ)
-    if (!(2.0 * closing(p, last_motion_) <= deferral.allowed(lower))) return false;
+    if (!closes_within(p, last_motion_, 0.5 * deferral.allowed(lower))) return false;
     deferral.pairs.push_back(p);
     return true;
   }
@@ -2830,8 +2835,8 @@ class CollisionDamper {
 
   // This tick's rows at `data`'s kinematics: from a new narrow pass (fresh), or from the
   // scene's last one (at this very configuration). A new pass defers the rows that cannot
-  // bind a step moving their geometries about as far as the last pass did (Deferral);
-  // whether the step found does bind them is checked after the solve (resolve_closing).
+  // bind a step like the last tick's (Deferral); whether the step found might is checked
+  // after the solve (resolve_closing).
   void write(const Data &data, double dt, bool fresh) {
     dt_ = dt;
     deferral_.pairs.clear();
@@ -2849,7 +2854,7 @@ class CollisionDamper {
   }
 
   // After a solve: the deferred pairs the step dq may close by more than their rows allow
-  // (to first order, closing) computed, their rows (those within range) added. Whether
+  // (to first order, closes_within) computed, their rows (those within range) added. Whether
   // rows were added (the tick must be solved again).
   bool resolve_closing(const double *dq) {
     if (deferral_.pairs.empty()) return false;
@@ -2857,7 +2862,7 @@ class CollisionDamper {
     bool added = false;
     auto &pairs = deferral_.pairs;
     for (size_t i = 0; i < pairs.size();) {
-      if (narrow_.closing(pairs[i]) <= deferral_.allowed(pairs[i].lower)) {
+      if (narrow_.closes_within(pairs[i], deferral_.allowed(pairs[i].lower))) {
         ++i;
         continue;
       }
@@ -2907,10 +2912,11 @@ class CollisionDamper {
   }
 
   size_t size() const { return found_.size(); }
-  // how many pairs in range the last write deferred
+  // how many pairs the last write deferred
   size_t deferred() const { return deferred_; }
   // so far: deferred pairs computed after a solve (the step might close them more than
-  // their rows allow), and ticks solved again with rows so added
+  // their rows allow), ticks solved again with rows so added, and step checks done again
+  // (one took a deferred pair)
   size_t resolved = 0, solved_again = 0, rechecked = 0;
   const double *rows() const { return found_.rows.data(); }
   const double *lower() const { return lower_.data(); }
