@@ -2293,7 +2293,8 @@ class CollisionNarrow {
   }
 
   // Each joint's spatial velocity (world frame, at the origin) under the step dq, J the
-  // joint Jacobians (Data.J): what closes_within reads.
+  // joint Jacobians (Data.J): what closes_within reads, after the solve that found dq and,
+  // at the next pass, as what its deferral expects of the next step.
   void joint_motions(const Data::Matrix6x &J, const double *dq) {
     joint_motion_.resize(model_.njoints);
     joint_motion_[0].setZero();
@@ -2303,22 +2304,15 @@ class CollisionNarrow {
       joint_motion_[j] = joint_motion_[model_.parents[j]] + J.middleCols(at, n) * v.segment(at, n);
     }
   }
-  // the joint motions of the step dq (J: Data.J at the present placements) kept: what the
-  // next pass's deferral expects of its step
-  void remember_motions(const Data::Matrix6x &J, const double *dq) {
-    joint_motions(J, dq);
-    last_motion_ = joint_motion_;
-  }
-
-  // Whether, to first order, the step of joint motions V closes a deferred pair by at most
+  // Whether, to first order, the step of joint_motions closes a deferred pair by at most
   // `most` (its row's n . (v_b(p_b) - v_a(p_a)) >= -most, the witness points unknown): when
   // no point of one geometry moves by more relative to the other (where p_b - p_a = d n,
   // the row is n . (v_b - v_a)(p_b), and as well at p_a: the motion the two share, a
   // base's, drops out), or no point of either moves by more than its share.
-  bool closes_within(const Deferred &p, const std::vector<Eigen::Matrix<double, 6, 1>> &V,
-                     double most) const {
+  bool closes_within(const Deferred &p, double most) const {
     const pinocchio::CollisionPair &ids = geometry_.collisionPairs[p.pair];
-    const Eigen::Matrix<double, 6, 1> &Va = V[joint_a_[p.pair]], &Vb = V[joint_b_[p.pair]];
+    const Eigen::Matrix<double, 6, 1> &Va = joint_motion_[joint_a_[p.pair]],
+                                      &Vb = joint_motion_[joint_b_[p.pair]];
     const Eigen::Matrix<double, 6, 1> relative = Vb - Va;
     const Extent &ea = extent_[ids.first], &eb = extent_[ids.second];
     const Eigen::Vector3d cb = p.b.act(eb.centre);
@@ -2326,9 +2320,6 @@ class CollisionNarrow {
     const Eigen::Vector3d ca = p.a.act(ea.centre);
     return point_speed(relative, ca, ea.radius) <= most ||
            point_speed(Va, ca, ea.radius) + point_speed(Vb, cb, eb.radius) <= most;
-  }
-  bool closes_within(const Deferred &p, double most) const {
-    return closes_within(p, joint_motion_, most);
   }
 
   // A deferred pair's distance at its placements (the present ones put back after); when
@@ -2405,14 +2396,20 @@ class CollisionNarrow {
   // floor less how far its geometries moved since it was placed, first by the odometers
   // (the sum of its geometries' moves pass by pass bounds their move since, by the triangle
   // inequality: one subtraction) when that proves `level`, else by the placements
-  // themselves (lower_bound, tighter). When the placements prove `level`, they become the
+  // themselves (moved_apart, tighter). When the placements prove `level`, they become the
   // pair's reference, its floor that bound, so that the next passes' odometer test does.
   double coherent_lower(pinocchio::PairIndex pair, double level) {
     const pinocchio::CollisionPair &ids = geometry_.collisionPairs[pair];
     const double odometers = odometer_[ids.first] + odometer_[ids.second];
     const double travel = odometers - odometer_at_[pair];
     if (travel <= floor_[pair] - level) return floor_[pair] - travel;
-    const double lower = lower_bound(pair, level);
+    const pinocchio::SE3 &Ma = gdata_.oMg[ids.first], &Mb = gdata_.oMg[ids.second];
+    const Extent &ea = extent_[ids.first], &eb = extent_[ids.second];
+    const Placed &last = placed_[pair];
+    const double lower =
+        floor_[pair] - std::min(travel, moved_apart(Ma, Mb, last, ea, eb,
+                                                    moved(Ma, last.a, ea) + moved(Mb, last.b, eb),
+                                                    floor_[pair] - level));
     if (lower >= level) {
       floor_[pair] = lower;
       placed_[pair] = Placed{gdata_.oMg[ids.first], gdata_.oMg[ids.second]};
@@ -2559,10 +2556,10 @@ class CollisionNarrow {
     const auto consider = [&](pinocchio::PairIndex k, double d0) {
       const pinocchio::CollisionPair &ids = geometry_.collisionPairs[k];
       const double room = d0 - given.floor;
-      if (in_check_[k] || motion_[ids.first] + motion_[ids.second] <= room ||
-          moved_less(gdata_.oMg[ids.first], gdata_.oMg[ids.second],
-                     Placed{at_q_[ids.first], at_q_[ids.second]}, extent_[ids.first],
-                     extent_[ids.second], room))
+      if (in_check_[k] || moved_less(gdata_.oMg[ids.first], gdata_.oMg[ids.second],
+                                     Placed{at_q_[ids.first], at_q_[ids.second]},
+                                     extent_[ids.first], extent_[ids.second], room,
+                                     motion_[ids.first] + motion_[ids.second]))
         return;
       checked_.push_back(Eigen::Index(k));
       start_.push_back(d0);
@@ -2649,30 +2646,14 @@ class CollisionNarrow {
   bool defers(pinocchio::PairIndex pair, double lower, Deferral &deferral) {
     // (a pair not yet in range would keep its warm start when computed late: not deferred)
     if (!(lower >= deferral.least) || !kept_guess_[pair] ||
-        last_motion_.size() != size_t(model_.njoints))
+        joint_motion_.size() != size_t(model_.njoints))
       return false;
     const pinocchio::CollisionPair &ids = geometry_.collisionPairs[pair];
     const Deferred p{pair, lower, gdata_.oMg[ids.first], gdata_.oMg[ids.second]};
     // (twice the last step's closing: room for the new step to differ)
-    if (!closes_within(p, last_motion_, 0.5 * deferral.allowed(lower))) return false;
+    if (!closes_within(p, 0.5 * deferral.allowed(lower))) return false;
     deferral.pairs.push_back(p);
     return true;
-  }
-
-  // A lower bound of the pair's distance at the present placements: its floor, less the
-  // least bound of how far it moved since it was placed (the odometers', or moved_less's:
-  // their bounds in the other's frame only when the one in the world does not prove `level`).
-  double lower_bound(pinocchio::PairIndex pair, double level = INFINITY) const {
-    const pinocchio::CollisionPair &ids = geometry_.collisionPairs[pair];
-    const pinocchio::SE3 &Ma = gdata_.oMg[ids.first], &Mb = gdata_.oMg[ids.second];
-    const Extent &ea = extent_[ids.first], &eb = extent_[ids.second];
-    const Placed &last = placed_[pair];
-    double travel = std::min(odometer_[ids.first] + odometer_[ids.second] - odometer_at_[pair],
-                             moved(Ma, last.a, ea) + moved(Mb, last.b, eb));
-    if (floor_[pair] - travel >= level) return floor_[pair] - travel;
-    travel = std::min({travel, moved(Ma.actInv(Mb), last.a.actInv(last.b), eb),
-                       moved(Mb.actInv(Ma), last.b.actInv(last.a), ea)});
-    return floor_[pair] - travel;
   }
 
   // under the spatial velocity V (world frame, at the origin), how fast any point within r
@@ -2729,10 +2710,6 @@ class CollisionNarrow {
     return (M.act(e.centre) - M0.act(e.centre)).norm() + e.radius * turned(M.rotation(), M0.rotation());
   }
 
-  // Whether the distance of a pair placed at Ma, Mb (extents ea, eb) changed by no more than
-  // `room` since `last`: it changes by no more than both geometries moved in the world, nor
-  // than either moved in the other's frame (what the distance depends on: less when both
-  // ride one moving body). The relative placements only when the first bound does not do.
   // Whether the pair's distance at the present placements is provably at least `level`:
   // its floor when last computed, less how far its geometries moved since (moved_less).
   bool stays_above(pinocchio::PairIndex pair, double level) const {
@@ -2742,11 +2719,29 @@ class CollisionNarrow {
                       extent_[ids.first], extent_[ids.second], floor_[pair] - level);
   }
 
+  // How much the distance of a pair placed at Ma, Mb (extents ea, eb) may have changed since
+  // `last`, at most: no more than both geometries moved in the world (`world`, the sum of
+  // their moved), nor than either moved in the other's frame (what the distance depends on:
+  // less when both ride one moving body). The relative placements only while the bound so
+  // far is above `enough`.
+  static double moved_apart(const pinocchio::SE3 &Ma, const pinocchio::SE3 &Mb,
+                            const Placed &last, const Extent &ea, const Extent &eb,
+                            double world, double enough) {
+    if (world <= enough) return world;
+    const double b_from_a = moved(Ma.actInv(Mb), last.a.actInv(last.b), eb);
+    if (b_from_a <= enough) return b_from_a;
+    const double a_from_b = moved(Mb.actInv(Ma), last.b.actInv(last.a), ea);
+    if (a_from_b <= enough) return a_from_b;
+    return std::min({world, b_from_a, a_from_b});
+  }
+  // whether that change is at most `room`
+  static bool moved_less(const pinocchio::SE3 &Ma, const pinocchio::SE3 &Mb, const Placed &last,
+                         const Extent &ea, const Extent &eb, double room, double world) {
+    return moved_apart(Ma, Mb, last, ea, eb, world, room) <= room;
+  }
   static bool moved_less(const pinocchio::SE3 &Ma, const pinocchio::SE3 &Mb, const Placed &last,
                          const Extent &ea, const Extent &eb, double room) {
-    if (moved(Ma, last.a, ea) + moved(Mb, last.b, eb) <= room) return true;
-    return moved(Ma.actInv(Mb), last.a.actInv(last.b), eb) <= room ||
-           moved(Mb.actInv(Ma), last.b.actInv(last.a), ea) <= room;
+    return moved_less(Ma, Mb, last, ea, eb, room, moved(Ma, last.a, ea) + moved(Mb, last.b, eb));
   }
   // m: a computed distance may be this much above the true one (GJK's tolerance, 1e-6 by
   // default, with room)
@@ -2778,7 +2773,6 @@ class CollisionNarrow {
   std::vector<pinocchio::SE3> seen_;  // per geometry: its placement at the last pass
   std::vector<double> odometer_;      // per geometry: the sum of its moves pass by pass (m)
   std::vector<double> odometer_at_;   // per pair: its geometries' odometers at placed_
-  std::vector<Eigen::Matrix<double, 6, 1>> last_motion_;  // per joint (remember_motions)
   std::vector<Eigen::Matrix<double, 6, 1>> joint_motion_;  // per joint (joint_motions)
   size_t skipped_ = 0;          // candidates of the last call left out by coherence, ...
   size_t tested_ = 0;           // ... by Coal's margin test alone
@@ -2788,7 +2782,6 @@ class CollisionNarrow {
   std::vector<double> end_;  // limit_step's distances at the trial configuration
   decltype(pinocchio::GeometryData::oMg) at_q_;  // limit_step's geometry placements at q
   std::vector<double> motion_;        // ... how far each geometry moved from there to a trial
-  std::vector<double> lower_at_q_;    // ... per pair: its distance at q, or a lower bound
   std::vector<char> in_check_;        // ... per pair: whether it is checked
   size_t at_risk_ = 0;                // ... how many pairs it checked beyond the near ones
   Found last_;               // what the last near or call found
@@ -2853,12 +2846,14 @@ class CollisionDamper {
     bounds();
   }
 
-  // After a solve: the deferred pairs the step dq may close by more than their rows allow
-  // (to first order, closes_within) computed, their rows (those within range) added. Whether
-  // rows were added (the tick must be solved again).
-  bool resolve_closing(const double *dq) {
+  // After a solve: the step dq's joint motions (what the next pass expects of its step),
+  // and the deferred pairs dq may close by more than their rows allow (to first order,
+  // closes_within) computed, their rows (those within range) added. Whether rows were
+  // added (the tick must be solved again).
+  bool resolve_closing(const Data &data, const double *dq) {
+    if (!defer_) return false;
+    narrow_.joint_motions(data.J, dq);
     if (deferral_.pairs.empty()) return false;
-    narrow_.joint_motions(J_, dq);
     bool added = false;
     auto &pairs = deferral_.pairs;
     for (size_t i = 0; i < pairs.size();) {
@@ -2875,11 +2870,6 @@ class CollisionDamper {
       ++solved_again;
     }
     return added;
-  }
-
-  // the step's joint motions, for the next pass's deferral
-  void remember_motions(const Data &data, const double *dq) {
-    if (defer_) narrow_.remember_motions(data.J, dq);
   }
 
   // Every deferred pair computed, its row added: the rows as a pass without deferral finds
@@ -3002,7 +2992,7 @@ nb::object StackKernel::step_collisions(nb::handle conf, double dt, Daqp &daqp, 
     const size_t K = rows.size();
     last_flag_ = solve_built(daqp, rows.rows(), rows.lower(), rows.upper(), K, K,
                              rank_tolerance, dq.data(), rows.keys());
-    again = last_flag_ > 0 && rows.resolve_closing(dq.data());
+    again = last_flag_ > 0 && rows.resolve_closing(data, dq.data());
     if (again) put_back_guess();  // (the next solve starts as this one did)
   }
   lap(2);
@@ -3010,7 +3000,6 @@ nb::object StackKernel::step_collisions(nb::handle conf, double dt, Daqp &daqp, 
     rows.complete();  // (the caller's elastic mode takes every row)
     return nb::none();
   }
-  rows.remember_motions(data, dq.data());
   Values q = values(conf.attr("q"), size_t(model_->nq), "q");
   fraction_ = rows.limit(q.data(), dq.data());
   if (fraction_ < 1.0)

@@ -51,7 +51,6 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
                             a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]])
 
 
-
 def _extent(shape) -> tuple[np.ndarray, float]:
     """A ball (centre in the shape's frame, radius) holding the shape: around its local box's
     centre through its farthest vertex (a convex or a mesh), a sphere itself, else through the
@@ -69,6 +68,7 @@ def _extent(shape) -> tuple[np.ndarray, float]:
     elif isinstance(shape, coal.BVHModelBase) and shape.num_vertices:
         points = np.asarray(shape.vertices())
     return centre, float(np.max(np.linalg.norm(points - centre, axis=1)))
+
 
 @dataclass
 class Distances:
