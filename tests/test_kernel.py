@@ -332,17 +332,20 @@ def test_whole_runs_give_the_same_trajectory_on_both_paths(monkeypatch, name):
 @needs_kernel
 def test_a_run_sensitive_to_round_off_departs_no_more_than_round_off_moves_it(monkeypatch):
     """A redundant stack with a light posture (1e-5) amplifies any round-off: the Python
-    path itself ends millimetres away when one start coordinate moves by 1e-15 rad. There the
-    kernel (whose sums round differently from numpy's BLAS) stays within 1e-10 of the Python
-    path for the first ticks, and ends no further from it than that nudge moves the Python
-    path."""
+    path itself ends millimetres away when one start coordinate moves by 1e-15 rad (and
+    departs by ~1e-10 within 20 ticks). There the kernel (whose sums round differently from
+    numpy's BLAS) stays within 1e-10 of the Python path for the first ticks, departs over the
+    first 20 no more than that nudge does (to a factor), and ends no further from it than the
+    nudge moves the Python path."""
     name = "talos_dual_arm.yaml"
     ours = run_config(name, True, monkeypatch)
     reference = run_config(name, False, monkeypatch)
     nudged = run_config(name, False, monkeypatch, nudge=1e-15)
     sensitivity = np.max(np.abs(nudged - reference))
     assert sensitivity > 1e-6  # (the premise: the run does amplify round-off)
-    assert np.max(np.abs(ours[:20] - reference[:20])) <= 1e-10
+    assert np.max(np.abs(ours[:10] - reference[:10])) <= 1e-10
+    assert np.max(np.abs(ours[:20] - reference[:20])) <= \
+        10 * np.max(np.abs(nudged[:20] - reference[:20]))
     assert np.max(np.abs(ours - reference)) <= 10 * sensitivity
 
 
@@ -381,6 +384,29 @@ def test_the_kernels_call_of_daqp_gives_daqps_own_numbers(shape, settings):
     assert ours(H, g, A, upper, lower, sense) is None is theirs(H, g, A, upper, lower, sense)
     with pytest.raises(ValueError, match="inconsistent shapes"):
         ours(H, g[:-1], A, upper, lower, sense)
+
+
+@needs_kernel
+def test_the_kernel_reads_its_array_arguments_as_numpy_holds_them():
+    """A float64 numpy array is read in place; another dtype, a strided view or a 2-D array
+    of the right size is read as converted; an array the kernel writes to must be a
+    writable, C-contiguous float64 array (a converted copy would lose the writes)."""
+    clip = kernel.compiled.clip
+    x, lb, ub = np.array([-2.0, 0.5, 3.0]), -np.ones(3), np.ones(3)
+    for given in (x, x.astype(np.float32), np.repeat(x, 2)[::2], np.array([-2, 0, 3]),
+                  x.reshape(1, 3)):
+        out = np.empty(3)
+        assert clip(given, lb, ub, out)
+        assert np.array_equal(out, np.clip(np.asarray(given, dtype=float).ravel(), lb, ub))
+    read_only = np.empty(3)
+    read_only.flags.writeable = False
+    for out in (read_only, np.empty(6)[::2], np.empty(3, np.float32), x.tolist()):
+        with pytest.raises(TypeError):
+            clip(x, lb, ub, out)
+    with pytest.raises(ValueError, match="inconsistent sizes"):
+        clip(x, lb, ub, np.empty(4))
+    with pytest.raises(TypeError):
+        clip(["a", 1, 2], lb, ub, np.empty(3))
 
 
 def test_another_daqp_is_called_through_python_and_said_so(monkeypatch):

@@ -69,20 +69,144 @@ using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::R
 using RowMap = Eigen::Map<RowMatrix>;
 using VectorMap = Eigen::Map<Eigen::VectorXd>;
 using Rotation = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
+
+// numpy's ndarray type, numpy.empty and the dtypes the kernel makes arrays of (set at import,
+// held for the module's lifetime)
+PyTypeObject *numpy_ndarray = nullptr;
+PyObject *numpy_empty = nullptr, *numpy_float64 = nullptr, *numpy_int64 = nullptr;
+
+// A C-contiguous numpy array's values, as the kernel's arguments take them (a view, never a
+// copy). An exact numpy.ndarray of the right dtype is read through the buffer protocol: a
+// few ns, where nanobind's ndarray import (through DLPack) costs ~120 ns an array, and a tick
+// takes several. Anything else goes through that import (which converts what it can).
+// The view holds a reference to the array, which keeps its memory (numpy refuses to resize an
+// array that is referenced).
+template <class T, int Dims>
+struct NanobindArray {
+  using type = nb::ndarray<T, nb::ndim<Dims>, nb::c_contig, nb::device::cpu>;
+};
+template <class T>
+struct NanobindArray<T, -1> {
+  using type = nb::ndarray<T, nb::c_contig, nb::device::cpu>;
+};
+
+template <class T, int Dims = -1>
+class Array {
+ public:
+  using Fallback = typename NanobindArray<T, Dims>::type;
+  using Scalar = std::remove_const_t<T>;
+
+  Array() = default;
+  T *data() const { return data_; }
+  size_t size() const { return size_; }
+  size_t ndim() const { return ndim_; }
+  size_t shape(size_t i) const { return shape_[i]; }
+
+  // Whether src is read (false: neither an array of this kind nor one nanobind converts;
+  // an array written to is never converted: the writes would go to a copy).
+  bool load(nb::handle src, uint8_t flags, nb::detail::cleanup_list *cleanup) noexcept {
+    if (numpy_ndarray != nullptr && Py_TYPE(src.ptr()) == numpy_ndarray && read(src))
+      return true;
+    if constexpr (!std::is_const_v<T>) flags &= ~uint8_t(nb::detail::cast_flags::convert);
+    nb::detail::make_caster<Fallback> caster;
+    if (!caster.from_python(src, flags, cleanup)) return false;
+    const Fallback &a = caster.value;
+    if (a.ndim() > MAX_DIMS) return false;
+    owner_ = nb::borrow(src);
+    fallback_ = a;
+    data_ = a.data();
+    set_shape(a.ndim(), [&](size_t i) { return size_t(a.shape(i)); });
+    return true;
+  }
+
+ private:
+  static constexpr size_t MAX_DIMS = 4;
+
+  bool read(nb::handle src) noexcept {
+    Py_buffer view;
+    const int request = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT |
+                        (std::is_const_v<T> ? 0 : PyBUF_WRITABLE);
+    if (PyObject_GetBuffer(src.ptr(), &view, request) != 0) {
+      PyErr_Clear();
+      return false;
+    }
+    const bool ok = view.itemsize == Py_ssize_t(sizeof(Scalar)) && view.format != nullptr &&
+                    std::strlen(view.format) == 1 && is_format(view.format[0]) &&
+                    size_t(view.ndim) <= MAX_DIMS && (Dims < 0 || view.ndim == Dims);
+    if (ok) {
+      owner_ = nb::borrow(src);
+      data_ = static_cast<T *>(view.buf);
+      set_shape(size_t(view.ndim), [&](size_t i) { return size_t(view.shape[i]); });
+    }
+    PyBuffer_Release(&view);  // (the reference kept holds the memory)
+    return ok;
+  }
+
+  template <class Shape>
+  void set_shape(size_t ndim, Shape shape) {
+    ndim_ = ndim;
+    size_ = 1;
+    for (size_t i = 0; i < ndim; ++i) size_ *= (shape_[i] = shape(i));
+  }
+
+  // whether c is a buffer protocol format character of T
+  static bool is_format(char c) {
+    if constexpr (std::is_same_v<Scalar, double>) return c == 'd';
+    if constexpr (std::is_same_v<Scalar, int>) return c == 'i';
+    if constexpr (std::is_same_v<Scalar, int64_t>) return c == 'l' || c == 'q';
+    return false;
+  }
+
+  nb::object owner_;
+  Fallback fallback_;  // (a converted array, when one was)
+  T *data_ = nullptr;
+  size_t size_ = 0, ndim_ = 0;
+  std::array<size_t, MAX_DIMS> shape_{};
+};
+
+namespace nanobind::detail {
+template <class T, int Dims>
+struct type_caster<Array<T, Dims>> {
+  using Viewed = Array<T, Dims>;
+  NB_TYPE_CASTER(Viewed, const_name("numpy.ndarray"))
+  bool from_python(handle src, uint8_t flags, cleanup_list *cleanup) noexcept {
+    return value.load(src, flags, cleanup);
+  }
+};
+}  // namespace nanobind::detail
+
 // numpy arrays the Stack owns (C order), written in place
-using Buffer = nb::ndarray<double, nb::c_contig, nb::device::cpu>;
-using Values = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
-using Indices = nb::ndarray<const int64_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
-using Flags = nb::ndarray<const int, nb::c_contig, nb::device::cpu>;
+using Buffer = Array<double>;
+using Values = Array<const double>;
+using Indices = Array<const int64_t, 1>;
+using Flags = Array<const int>;
 
 namespace {
+
+// The attribute names the kernel reads each tick, interned at import: PyObject_GetAttr with
+// one of them skips the string a lookup by C string would make each time.
+namespace names {
+PyObject *q, *model, *data, *target, *feedforward, *com_ready;
+}
+
+// obj.name, obj.name = value (name: one of names::)
+nb::object get(nb::handle obj, PyObject *name) {
+  PyObject *value = PyObject_GetAttr(obj.ptr(), name);
+  if (value == nullptr) throw nb::python_error();
+  return nb::steal(value);
+}
+
+void set_attr(nb::handle obj, PyObject *name, PyObject *value) {
+  if (PyObject_SetAttr(obj.ptr(), name, value) != 0) throw nb::python_error();
+}
 
 // A Pinocchio object (pin.Model, pin.Data, pin.SE3) as the C++ object it wraps.
 template <class T>
 T &wrapped(nb::handle obj, const char *what) {
-  bp::extract<T &> get(obj.ptr());
-  if (!get.check()) throw nb::type_error((std::string("expected ") + what).c_str());
-  return get();
+  // (one converter lookup: bp::extract's check() and its call would each make one)
+  void *p = bp::converter::get_lvalue_from_python(obj.ptr(), bp::converter::registered<T>::converters);
+  if (p == nullptr) throw nb::type_error((std::string("expected ") + what).c_str());
+  return *static_cast<T *>(p);
 }
 
 // A float64 numpy array of `size` values (a task's target), read without a copy when it is one.
@@ -124,14 +248,23 @@ void kinematics_pass(const Model &model, Data &data, const Eigen::MatrixBase<Vec
   }
 }
 
-// A new numpy array of this shape (owning its values), and `out` pointing at them to be filled.
+// A new numpy array of this shape (uninitialised), and `out` pointing at its values to be
+// filled. numpy.empty: ~0.1 us, where nanobind's export of a C++ buffer costs ~0.3 us.
 template <class T = double>
 nb::object new_array(std::initializer_list<size_t> shape, T *&out) {
-  size_t n = 1;
-  for (size_t s : shape) n *= s;
-  out = new T[std::max<size_t>(n, 1)];
-  nb::capsule owner(out, [](void *p) noexcept { delete[] static_cast<T *>(p); });
-  return nb::cast(nb::ndarray<nb::numpy, T>(out, shape.size(), shape.begin(), owner));
+  static_assert(std::is_same_v<T, double> || std::is_same_v<T, int64_t>);
+  nb::object dims = nb::steal(PyTuple_New(Py_ssize_t(shape.size())));
+  Py_ssize_t i = 0;
+  for (size_t s : shape) PyTuple_SET_ITEM(dims.ptr(), i++, PyLong_FromSize_t(s));
+  PyObject *args[] = {dims.ptr(), std::is_same_v<T, double> ? numpy_float64 : numpy_int64};
+  nb::object array = nb::steal(PyObject_Vectorcall(numpy_empty, args, 2, nullptr));
+  if (!array.is_valid()) throw nb::python_error();
+  Py_buffer view;
+  if (PyObject_GetBuffer(array.ptr(), &view, PyBUF_WRITABLE | PyBUF_C_CONTIGUOUS) != 0)
+    throw nb::python_error();
+  out = static_cast<T *>(view.buf);
+  PyBuffer_Release(&view);
+  return array;
 }
 
 nb::object new_vector(size_t n, double *&out) { return new_array({n}, out); }
@@ -241,16 +374,20 @@ struct ActiveSetGuess {
     nu_.setZero(nh);
     if (nf) {
       if (free_ != factored_) {  // (mending the rows alone keeps H's free block)
-        llt_.compute(H(free_, free_));
-        if (llt_.info() != Eigen::Success) return -1;
+        L_ = H(free_, free_);
+        // (Eigen's LLT::compute works in blocks of 8 from 32 rows on: at a humanoid's ~40
+        // coordinates its unblocked loop takes half the time)
+        if (Eigen::internal::llt_inplace<double, Eigen::Lower>::unblocked(L_) >= 0) return -1;
         factored_ = free_;
       }
       rhs_.resize(nf);
       for (Eigen::Index a = 0; a < nf; ++a) rhs_[a] = -(g[free_[a]] + H.row(free_[a]).dot(x));
-      llt_.solveInPlace(rhs_);  // the free coordinates' minimiser, the rows aside
+      const auto L = L_.triangularView<Eigen::Lower>();
+      L.solveInPlace(rhs_);  // the free coordinates' minimiser, the rows aside
+      L.adjoint().solveInPlace(rhs_);
       if (nh) {  // x_f += H_ff^-1 A_f^T nu, A_f x_f = b - A_fixed x_fixed
         Y_ = A(rows_, free_).transpose();
-        llt_.matrixL().solveInPlace(Y_);  // L^-1 A_f^T
+        L.solveInPlace(Y_);  // L^-1 A_f^T
         schur_.compute(Y_.transpose() * Y_);
         if (schur_.info() != Eigen::Success) return -1;
         const auto d = schur_.matrixLLT().diagonal().cwiseAbs();
@@ -265,7 +402,7 @@ struct ActiveSetGuess {
         }
         schur_.solveInPlace(nu_);
         step_.noalias() = Y_ * nu_;
-        llt_.matrixU().solveInPlace(step_);
+        L.adjoint().solveInPlace(step_);
         rhs_ += step_;
       }
       for (Eigen::Index a = 0; a < nf; ++a) xp[free_[a]] = rhs_[a];
@@ -330,10 +467,11 @@ struct ActiveSetGuess {
   // diagonal's smallest over largest): nearly dependent rows are left to daqp
   static constexpr double ROW_CONDITION = 1e-6;
   std::vector<int> bound_, held_;  // the attempt's active bounds and rows
-  std::vector<Eigen::Index> free_, rows_, factored_;  // its free coordinates, held rows; llt_'s
+  std::vector<Eigen::Index> free_, rows_, factored_;  // its free coordinates, held rows; L_'s
   Eigen::MatrixXd Y_;
   Eigen::VectorXd rhs_, nu_, r_, step_;
-  Eigen::LLT<Eigen::MatrixXd> llt_, schur_;
+  Eigen::MatrixXd L_;  // the Cholesky factor of H's free block (its lower triangle)
+  Eigen::LLT<Eigen::MatrixXd> schur_;
 };
 
 // daqp's solve with fixed settings (daqp's defaults but primal_tol and eps_prox), called as
@@ -626,8 +764,8 @@ void contact_error(const Model &model, Data &data, pinocchio::FrameIndex f,
 
 void contact_error(nb::handle conf, Eigen::Index frame, nb::handle pose, bool surface,
                    double jlog_identity, Buffer J, double *out) {
-  const Model &model = wrapped<Model>(conf.attr("model"), "a pin.Model");
-  Data &data = wrapped<Data>(conf.attr("data"), "a pin.Data");
+  const Model &model = wrapped<Model>(get(conf, names::model), "a pin.Model");
+  Data &data = wrapped<Data>(get(conf, names::data), "a pin.Data");
   const auto &target = wrapped<pinocchio::SE3>(pose, "an SE3 pose");
   const size_t dim = surface ? 6 : 3;
   if (frame < 0 || frame >= Eigen::Index(model.nframes) || J.ndim() != 2 ||
@@ -764,7 +902,7 @@ class TaskRows {
   // converged IK.
   void evaluate(nb::handle conf) {
     Data &data = use(conf);
-    Values q = values(conf.attr("q"), size_t(model_->nq), "q");
+    Values q = values(get(conf, names::q), size_t(model_->nq), "q");
     kinematics_pass(*model_, data, Eigen::Map<const Eigen::VectorXd>(q.data(), model_->nq),
                     frames_);
     RowMap A(A_buf_.data(), m_, nv_);
@@ -776,7 +914,7 @@ class TaskRows {
  protected:
   // conf's own model (the tasks' robot may be another one loaded alike) and data
   Data &use(nb::handle conf) {
-    nb::object model = conf.attr("model");
+    nb::object model = get(conf, names::model);
     if (!model.is(model_obj_)) {
       const Model &other = wrapped<Model>(model, "a pin.Model");
       if (other.nv != model_->nv || other.nq != model_->nq || other.nframes != model_->nframes)
@@ -784,13 +922,13 @@ class TaskRows {
       model_obj_ = model;
       model_ = &other;
     }
-    return wrapped<Data>(conf.attr("data"), "a pin.Data");
+    return wrapped<Data>(get(conf, names::data), "a pin.Data");
   }
 
   void write_rows(const Block &c, nb::handle conf, Data &data, RowMap &A, VectorMap &b) {
     switch (c.kind) {
       case Kind::Pose: {  // e = log6(T*^-1 T_F), J = Jlog6 J_F^local
-        const auto &target = wrapped<pinocchio::SE3>(c.task.attr("target"), "an SE3 target");
+        const auto &target = wrapped<pinocchio::SE3>(get(c.task, names::target), "an SE3 target");
         const pinocchio::SE3 error = target.actInv(data.oMf[c.frame]);
         b.segment<6>(c.row) = pinocchio::log6(error).toVector();
         pinocchio::Jlog6(error, Jlog6_);
@@ -800,7 +938,7 @@ class TaskRows {
         break;
       }
       case Kind::Orientation: {  // e = log3(R*^T R_F), J = Jlog3 J_F^local[3:]
-        Values t = values(c.task.attr("target"), 9, "a rotation target");
+        Values t = values(get(c.task, names::target), 9, "a rotation target");
         const Eigen::Matrix3d error =
             Eigen::Map<const Rotation>(t.data()).transpose() * data.oMf[c.frame].rotation();
         b.segment<3>(c.row) = pinocchio::log3(error);
@@ -812,7 +950,7 @@ class TaskRows {
         break;
       }
       case Kind::Position: {  // e = p + R v - p*, J = J_lin - [R v]_x J_ang (world axes)
-        Values t = values(c.task.attr("target"), 3, "a position target");
+        Values t = values(get(c.task, names::target), 3, "a position target");
         const pinocchio::SE3 &pose = data.oMf[c.frame];
         const Eigen::Vector3d lever = pose.rotation() * c.offset;
         b.segment<3>(c.row) =
@@ -827,11 +965,11 @@ class TaskRows {
       case Kind::Python:
         break;
       case Kind::Com: {  // e = (c - c*)[axes], J = J_com[axes] (world axes)
-        if (!nb::cast<bool>(conf.attr("_com_ready"))) {
+        if (!nb::cast<bool>(get(conf, names::com_ready))) {
           pinocchio::jacobianCenterOfMass(*model_, data, false);
-          conf.attr("_com_ready") = true;
+          set_attr(conf, names::com_ready, Py_True);
         }
-        Values t = values(c.task.attr("target"), 3, "a CoM target");
+        Values t = values(get(c.task, names::target), 3, "a CoM target");
         for (size_t i = 0; i < c.axes.size(); ++i) {
           const int a = c.axes[i];
           b[c.row + i] = data.com[0][a] - t.data()[a];
@@ -910,7 +1048,7 @@ class StackKernel : public TaskRows {
   // The box alone at conf.q (when its limits were added), as build writes it.
   void write_box(nb::handle conf) {
     if (!bounds_) return;
-    Values q = values(conf.attr("q"), size_t(model_->nq), "q");
+    Values q = values(get(conf, names::q), size_t(model_->nq), "q");
     write_bounds(Eigen::Map<const Eigen::VectorXd>(q.data(), model_->nq));
   }
 
@@ -1018,9 +1156,9 @@ class StackKernel : public TaskRows {
       std::copy_n(lower + c.row, dim, upper + c.row);
       c.contact.attr("_has_predicted") = true;
     }
-    if (!bound_polygons_.empty() && !nb::cast<bool>(conf.attr("_com_ready"))) {
+    if (!bound_polygons_.empty() && !nb::cast<bool>(get(conf, names::com_ready))) {
       pinocchio::jacobianCenterOfMass(*model_, data, false);
-      conf.attr("_com_ready") = true;
+      set_attr(conf, names::com_ready, Py_True);
     }
     for (const BoundPolygon &p : bound_polygons_)
       write_polygon_rows(data, p.normals.data(), p.bound.data(), p.k, std::min(1.0, p.gain * dt),
@@ -1028,7 +1166,7 @@ class StackKernel : public TaskRows {
     build(conf, dt);
     const int flag = solve_built(daqp, rows, lower, upper, m, mi_, rank_tolerance, dq.data());
     if (flag > 0 && !step_data_.is_none() && !bound_.empty()) {
-      Values q = values(conf.attr("q"), size_t(model_->nq), "q");
+      Values q = values(get(conf, names::q), size_t(model_->nq), "q");
       step_end_ = step_end_worst(*model_, wrapped<Data>(step_data_, "a pin.Data"), q.data(),
                                  dq.data(), step_frames_, step_poses_, step_surface_);
     }
@@ -1064,7 +1202,7 @@ class StackKernel : public TaskRows {
         A.row(i) *= scale_rows_[i];
         b[i] *= scale_b_[i];
       }
-      nb::object v = k.task.attr("feedforward");
+      nb::object v = get(k.task, names::feedforward);
       if (!v.is_none()) {  // a moving target: feed its velocity forward
         Values ff = values(v, size_t(k.dim), "a task's feedforward");
         b.segment(k.row, k.dim).array() -=
@@ -1076,7 +1214,7 @@ class StackKernel : public TaskRows {
       for (Eigen::Index j = i + 1; j < nv_; ++j) H(i, j) = H(j, i);
     H.diagonal() += h_diagonal_;
     if (diagonal_.empty() && !bounds_) return;
-    Values q = values(conf.attr("q"), size_t(model_->nq), "q");
+    Values q = values(get(conf, names::q), size_t(model_->nq), "q");
     const Eigen::Map<const Eigen::VectorXd> qv(q.data(), model_->nq);
     for (Diagonal &d : diagonal_) add_diagonal_rows(d, qv, g, dt);
     if (bounds_) write_bounds(qv);
@@ -1085,6 +1223,8 @@ class StackKernel : public TaskRows {
  private:
   // H's lower triangle += A_k^T A_k, g += A_k^T b_k, over the block's support.
   void add_share(Block &k, const RowMap &A, const VectorMap &b, RowMap &H, VectorMap &g) {
+    if (k.dim == 6) return add_share_of<6>(k, A, b, H, g);
+    if (k.dim == 3) return add_share_of<3>(k, A, b, H, g);
     const auto rows = A.middleRows(k.row, k.dim);
     const auto bk = b.segment(k.row, k.dim);
     if (k.support.empty()) {
@@ -1101,6 +1241,29 @@ class StackKernel : public TaskRows {
     }
   }
 
+  // The same for a block of Dim rows (a pose's 6; a position's, an orientation's, the CoM's
+  // 3): its columns (the support's, or all) gathered column-major, so that each entry of
+  // A_k^T A_k is a dot product of fixed size (at these sizes 2-3x faster than Eigen's
+  // dynamic-size products).
+  template <int Dim>
+  void add_share_of(Block &k, const RowMap &A, const VectorMap &b, RowMap &H, VectorMap &g) {
+    const bool all = k.support.empty();
+    const Eigen::Index s = all ? nv_ : Eigen::Index(k.support.size());
+    const auto column = [&](Eigen::Index j) { return all ? j : k.support[size_t(j)]; };
+    k.M.resize(Dim, s);  // (allocated at the first build only)
+    Eigen::Map<Eigen::Matrix<double, Dim, Eigen::Dynamic>> M(k.M.data(), Dim, s);
+    const auto rows = A.template middleRows<Dim>(k.row);
+    for (Eigen::Index j = 0; j < s; ++j) M.col(j) = rows.col(column(j));
+    const Eigen::Matrix<double, Dim, 1> bk = b.template segment<Dim>(k.row);
+    for (Eigen::Index a = 0; a < s; ++a) {
+      const Eigen::Index i = column(a);
+      const auto ma = M.col(a);
+      double *Hi = &H(i, 0);
+      for (Eigen::Index c = 0; c <= a; ++c) Hi[column(c)] += ma.dot(M.col(c));
+      g[i] += ma.dot(bk);
+    }
+  }
+
   // e = (q (-) q*)[selection] (posture) or 0; g[selection] += weight gain e
   // - weight (1 - gain) dt v* (its feedforward, when a motion sets one).
   void add_diagonal_rows(Diagonal &d, const Eigen::Map<const Eigen::VectorXd> &q, VectorMap &g,
@@ -1108,14 +1271,14 @@ class StackKernel : public TaskRows {
     double *e = d.e.data();
     const size_t dim = d.selection.size();
     if (d.posture) {
-      Values target = values(d.task.attr("target"), size_t(model_->nq), "a posture target");
+      Values target = values(get(d.task, names::target), size_t(model_->nq), "a posture target");
       pinocchio::difference(*model_, Eigen::Map<const Eigen::VectorXd>(target.data(), model_->nq),
                             q, difference_);
       for (size_t i = 0; i < dim; ++i) e[i] = difference_[d.selection[i]];
     } else {
       std::fill(e, e + dim, 0.0);
     }
-    nb::object v = d.task.attr("feedforward");
+    nb::object v = get(d.task, names::feedforward);
     if (v.is_none()) {
       for (size_t i = 0; i < dim; ++i) g[d.selection[i]] += d.scale[i] * e[i];
     } else {
@@ -1577,7 +1740,7 @@ nb::object stack_step(StackKernel &kernel, nb::handle conf, double dt, Daqp &daq
                       Integrator &integrate) {
   kernel.last_flag_ = kernel.solve(conf, dt, daqp, dq);
   if (kernel.last_flag_ <= 0) return nb::none();
-  return integrate.take(nb::cast<Values>(conf.attr("q")), dq.data());
+  return integrate.take(nb::cast<Values>(get(conf, names::q)), dq.data());
 }
 
 // Hierarchy.step: solve() for a stack without general rows and, when every level solved,
@@ -1593,7 +1756,7 @@ nb::object hierarchy_step(Hierarchy &hierarchy, nb::handle conf, double dt, Daqp
                          nb::none());
   if (flag > 0 && !hierarchy.clipped_step(dq.data())) flag = 0;
   if (flag <= 0) return nb::none();
-  return integrate.take(nb::cast<Values>(conf.attr("q")), dq.data());
+  return integrate.take(nb::cast<Values>(get(conf, names::q)), dq.data());
 }
 
 // A tick of solve_bound_rows, then, when it gives a step (last_flag_ > 0) that ends every
@@ -1605,7 +1768,7 @@ nb::object stack_step_bound_rows(StackKernel &kernel, nb::handle conf, double dt
                                  Integrator &integrate) {
   kernel.last_flag_ = kernel.solve_bound_rows(conf, dt, daqp, dq, rank_tolerance);
   if (kernel.last_flag_ <= 0 || !(kernel.step_end() <= tolerance)) return nb::none();
-  return integrate.take(nb::cast<Values>(conf.attr("q")), dq.data());
+  return integrate.take(nb::cast<Values>(get(conf, names::q)), dq.data());
 }
 
 // contact_error's e as a new array (Contact.residual), J written.
@@ -3000,7 +3163,7 @@ nb::object StackKernel::step_collisions(nb::handle conf, double dt, Daqp &daqp, 
     rows.complete();  // (the caller's elastic mode takes every row)
     return nb::none();
   }
-  Values q = values(conf.attr("q"), size_t(model_->nq), "q");
+  Values q = values(get(conf, names::q), size_t(model_->nq), "q");
   fraction_ = rows.limit(q.data(), dq.data());
   if (fraction_ < 1.0)
     for (Eigen::Index i = 0; i < nv_; ++i) dq.data()[i] *= fraction_;
@@ -3021,8 +3184,21 @@ bool clip(Values x, Values lb, Values ub, Buffer out) {
 }  // namespace
 
 NB_MODULE(_kernel, m) {
+  {
+    nb::module_ numpy = nb::module_::import_("numpy");
+    numpy_ndarray = reinterpret_cast<PyTypeObject *>(nb::object(numpy.attr("ndarray")).release().ptr());
+    numpy_empty = nb::object(numpy.attr("empty")).release().ptr();
+    numpy_float64 = numpy.attr("dtype")("float64").release().ptr();
+    numpy_int64 = numpy.attr("dtype")("int64").release().ptr();
+  }
   m.doc() = "wbik's compiled kernel: a Stack's compiled task rows and its QP, one call per build";
   m.attr("PIN_VERSION") = WBIK_PIN_VERSION;
+  names::q = PyUnicode_InternFromString("q");
+  names::model = PyUnicode_InternFromString("model");
+  names::data = PyUnicode_InternFromString("data");
+  names::target = PyUnicode_InternFromString("target");
+  names::feedforward = PyUnicode_InternFromString("feedforward");
+  names::com_ready = PyUnicode_InternFromString("_com_ready");
   m.def("contact_residual", &contact_residual, nb::arg("conf"), nb::arg("frame"),
         nb::arg("pose").none(), nb::arg("surface"), nb::arg("jlog_identity"), nb::arg("J"));
   m.def("contact_rows", &contact_rows, nb::arg("conf"), nb::arg("frame"), nb::arg("pose"),
