@@ -159,3 +159,32 @@ def test_joint_limit_task_pushes_joints_out_of_the_margin(robots):
 def test_bad_task_parameters_are_clear_errors(robots, make, message):
     with pytest.raises(wbik.WbikError, match=message):
         make(robots("ur5"))
+
+
+def test_a_frame_tasks_target_position_moves_its_origin_only(robots):
+    """set_target_position: the target's origin moved, its orientation kept; the pose and the
+    array given are neither kept nor changed; bad positions are clear errors and change
+    nothing. PositionTask.set_target takes the same fast path (a copy)."""
+    robot = robots("ur5")
+    task = wbik.FrameTask(robot, "tool0")
+    before = pin.SE3(pin.rpy.rpyToMatrix(0.3, -0.2, 1.0), np.array([0.4, 0.1, 0.5]))
+    task.set_target(before)
+    kept = task.target
+    p = np.array([0.2, -0.3, 0.6])
+    task.set_target_position(p)
+    p[0] = 9.0
+    assert np.array_equal(task.target.translation, [0.2, -0.3, 0.6])
+    assert np.array_equal(task.target.rotation, before.rotation)
+    assert np.array_equal(kept.translation, [0.4, 0.1, 0.5])  # the old target untouched
+    task.set_target_position([1, 2, 3])  # any 3 numbers
+    assert np.array_equal(task.target.translation, [1.0, 2.0, 3.0])
+    for bad, message in (([1.0, np.nan, 0.0], "finite"), (np.array([np.inf, 0.0, 0.0]), "finite"),
+                         (np.array([2e9, 0.0, 0.0]), "magnitude"), (np.zeros(4), "3 finite"),
+                         ("abc", "numbers")):
+        with pytest.raises(wbik.WbikError, match=message):
+            task.set_target_position(bad)
+        assert np.array_equal(task.target.translation, [1.0, 2.0, 3.0])
+    position = wbik.PositionTask(robot, "tool0")
+    position.set_target(p)
+    p[1] = 7.0
+    assert np.array_equal(position.target, [9.0, -0.3, 0.6])

@@ -11,7 +11,7 @@ from .. import kernel
 from ..configuration import LOCAL, Configuration
 from ..errors import LARGEST, WbikError, array, shorten
 from ..robot import Robot
-from .base import Task, as_robot, as_weight
+from .base import Task, as_robot, as_vector3, as_weight, plain_vector3
 
 
 # How far from a rotation (|R^T R - I|, |det R - 1|) and from [0 0 0 1] a given matrix may
@@ -118,6 +118,14 @@ class FrameTask(Task):
     def set_target(self, pose) -> None:
         """Target pose in the world frame: SE3, 4x4 matrix or (position, quat_wxyz)."""
         self.target = checked_pose(pose) if self._compiled else as_pose(pose)
+
+    def set_target_position(self, position) -> None:
+        """Move the target's origin to ``position`` (3 numbers, m, world frame), its
+        orientation kept: a moving position target in a fifth of the time of a new SE3."""
+        target = self.target.copy()
+        target.translation = position if plain_vector3(position) else \
+            as_vector3(position, "target position")
+        self.target = target
 
     def _target_from(self, conf: Configuration) -> None:
         self.target = conf.frame_pose(self.frame_id).copy()
