@@ -1,7 +1,9 @@
 """Per-tick benchmark: wbik against Pink (same process) and PlaCo (its own venv), interleaved.
 
-The scenarios are those of BENCHMARKS.md (see tick_scenarios.py). One tick = move the targets,
-update kinematics, build and solve the QP, integrate. Each round runs wbik and the peer one
+The scenarios are those of BENCHMARKS.md (see tick_scenarios.py). One tick = move the targets
+(the moving frames' positions, each side through its own API), update kinematics, build and
+solve the QP, integrate: timed by the same loop on every side (tick_scenarios.time_ticks); the
+tracking error is measured after each tick, untimed. Each round runs wbik and the peer one
 after the other (order alternating); figures are medians / p99 over all rounds' ticks, and the
 ratio wbik / peer of the medians (per round and pooled) is what to read on a noisy machine.
 
@@ -117,21 +119,25 @@ class WbikTick:
         if self.check is not None:
             self.check.reset(self.q_start)
 
-    def tick(self, k: int) -> float:
-        """Run tick k; the mean position error (m) of the moving frames after it."""
+    def tick(self, k: int) -> None:
+        """Run tick k: the moving frames' target positions (their orientations kept), then
+        one step."""
         t = k * ts.DT
-        errors = 0.0
+        self.targets = []
         for (task, sign), pose0 in zip(self.moving, self.start_poses):
-            task.set_target(pin.SE3(pose0.rotation, ts.moving_target(pose0.translation, sign, t)))
+            target = ts.moving_target(pose0.translation, sign, t)
+            task.set_target_position(target)
+            self.targets.append(target)
         for c in self.contacts:  # as the loop does: phases set to the tick's end time
             c.update(t)
-        conf = self.conf
-        self.solver.step(conf, ts.DT)  # solve, then integrate
+        self.solver.step(self.conf, ts.DT)  # solve, then integrate
         self.relaxed_ticks += bool(self.solver.report.relaxed)
-        for task, _ in self.moving:
-            errors += np.linalg.norm(conf.frame_pose(task.frame_id).translation
-                                     - task.target.translation)
-        return errors / len(self.moving)
+
+    def error(self) -> float:
+        """The mean position error (m) of the moving frames after the last tick."""
+        oMf = self.conf.data.oMf
+        return ts.mean_distance([oMf[task.frame_id].translation for task, _ in self.moving],
+                                self.targets)
 
     def after_tick(self) -> None:
         """The untimed check after a tick (feet drift, CoM inside the support)."""
@@ -140,21 +146,10 @@ class WbikTick:
 
 
 def time_ticks(bench, ticks: int, warmup: int) -> tuple[np.ndarray, np.ndarray]:
-    """Per-tick seconds and tracking errors (m) of `ticks` ticks after `warmup` untimed ones."""
-    bench.reset()
-    after = getattr(bench, "after_tick", None)  # an untimed check, if the bench has one
-    for k in range(warmup):
-        bench.tick(k)
-        if after is not None:
-            after()
-    times, errors = np.empty(ticks), np.empty(ticks)
-    clock = time.perf_counter
-    for i in range(ticks):
-        start = clock()
-        errors[i] = bench.tick(warmup + i)
-        times[i] = clock() - start
-        if after is not None:
-            after()
+    """Per-tick seconds and tracking errors (m) of `ticks` ticks after `warmup` untimed ones
+    (the error measured after each tick, untimed: ts.time_ticks)."""
+    times, errors = ts.time_ticks(bench, ticks, warmup)
+
     if isinstance(bench, WbikTick) and bench.solver.failures:
         print(f"  warning: {bench.solver.failures} failed solves", file=sys.stderr)
     return times, errors

@@ -7,6 +7,8 @@ c^2 * ||residual||^2.
 
 from __future__ import annotations
 
+import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -113,7 +115,38 @@ def start_configuration(scenario: Scenario, model, q0: np.ndarray) -> np.ndarray
 
 def moving_target(p0: np.ndarray, sign: float, t: float) -> np.ndarray:
     """p*(t) = p0 + 0.10 [0, s sin(w t), 1 - cos(w t)] (world frame, metres)."""
-    return p0 + AMPLITUDE * np.array([0.0, sign * np.sin(OMEGA * t), 1.0 - np.cos(OMEGA * t)])
+    x, y, z = p0.tolist()  # (plain floats: a fifth of the time numpy takes on 3 numbers, so
+    # the harness's own cost, the same on every side, stays small beside the solvers')
+    return np.array((x, y + AMPLITUDE * sign * math.sin(OMEGA * t),
+                     z + AMPLITUDE * (1.0 - math.cos(OMEGA * t))))
+
+
+def mean_distance(points, targets) -> float:
+    """The mean distance (m) between the moving frames' positions and their targets."""
+    return sum(float(np.linalg.norm(p - t)) for p, t in zip(points, targets)) / len(targets)
+
+
+def time_ticks(bench, ticks: int, warmup: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per-tick seconds and tracking errors (m) of `ticks` ticks after `warmup` untimed ones,
+    the same loop on every side: bench.reset(), then each tick timed (bench.tick(k): move the
+    targets, solve, integrate, update the kinematics) and, untimed after it, its tracking
+    error (bench.error()) and the bench's check (bench.after_tick(), when it has one)."""
+    bench.reset()
+    after = getattr(bench, "after_tick", None)
+    for k in range(warmup):
+        bench.tick(k)
+        if after is not None:
+            after()
+    times, errors = np.empty(ticks), np.empty(ticks)
+    clock = time.perf_counter
+    for i in range(ticks):
+        start = clock()
+        bench.tick(warmup + i)
+        times[i] = clock() - start
+        errors[i] = bench.error()
+        if after is not None:
+            after()
+    return times, errors
 
 
 def footprint(model, collision_model, frame: str) -> np.ndarray:

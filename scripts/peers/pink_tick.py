@@ -10,7 +10,6 @@ configuration (forward kinematics, Jacobians, frame placements), measure the tra
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
 import example_robot_data
@@ -93,22 +92,24 @@ class PinkTick:
             task.set_target_from_configuration(self.configuration)
         self.start_poses = [task.transform_target_to_world.copy() for task, _ in self.moving]
 
-    def tick(self, k: int) -> float:
-        """Run tick k; return the mean position error (m) of the moving frames after it."""
+    def tick(self, k: int) -> None:
+        """Run tick k: the moving frames' targets, solve, integrate (and update)."""
         t = k * ts.DT
-        targets = []
+        self.targets = []
         for (task, sign), pose0 in zip(self.moving, self.start_poses):
-            target = pin.SE3(pose0.rotation, ts.moving_target(pose0.translation, sign, t))
-            task.set_target(target)
-            targets.append(target.translation)
+            target = ts.moving_target(pose0.translation, sign, t)
+            task.set_target(pin.SE3(pose0.rotation, target))
+            self.targets.append(target)
         conf = self.configuration
         v = solve_ik(
             conf, self.tasks, ts.DT, solver=self.solver, limits=self.limits, **self.solver_options
         )
         conf.update(pin.integrate(self.model, conf.q, v * ts.DT))
-        oMf = conf.data.oMf
-        errors = [np.linalg.norm(oMf[i].translation - p) for i, p in zip(self.frame_ids, targets)]
-        return float(sum(errors)) / len(errors)  # (np.mean costs ~4 us more)
+
+    def error(self) -> float:
+        """The mean position error (m) of the moving frames after the last tick."""
+        oMf = self.configuration.data.oMf
+        return ts.mean_distance([oMf[i].translation for i in self.frame_ids], self.targets)
 
 
 def run(
@@ -119,14 +120,7 @@ def run(
 ) -> dict:
     """Time `ticks` ticks after `warmup` untimed ones: median / p99 (us), error mean / max (mm)."""
     bench = PinkTick(scenario_name, solver)
-    for k in range(warmup):
-        bench.tick(k)
-    times, errors = np.empty(ticks), np.empty(ticks)
-    clock = time.perf_counter
-    for i, k in enumerate(range(warmup, warmup + ticks)):
-        start = clock()
-        errors[i] = bench.tick(k)
-        times[i] = clock() - start
+    times, errors = ts.time_ticks(bench, ticks, warmup)
     return {
         "median_us": 1e6 * float(np.median(times)),
         "p99_us": 1e6 * float(np.percentile(times, 99)),

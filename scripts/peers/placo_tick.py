@@ -40,7 +40,6 @@ import argparse
 import json
 import os
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -146,37 +145,28 @@ class PlacoTick:
         if self.check is not None:
             self.check(self.robot.state.q)
 
-    def tick(self, k: int) -> float:
-        """Run tick k; return the mean position error (m) of the moving frames after it."""
+    def tick(self, k: int) -> None:
+        """Run tick k: the moving frames' target positions, solve (and integrate), update the
+        kinematics."""
         t = k * ts.DT
-        targets = []
+        self.targets = []
         for position_task, _, sign, p0 in self.moving:
             target = ts.moving_target(p0, sign, t)
             position_task.target_world = target
-            targets.append(target)
+            self.targets.append(target)
         self.solver.solve(True)
         self.robot.update_kinematics()
-        errors = [
-            np.linalg.norm(self.robot.get_T_world_frame(frame)[:3, 3] - p)
-            for (_, frame, _, _), p in zip(self.moving, targets)
-        ]
-        return float(sum(errors)) / len(errors)  # (np.mean costs ~4 us more)
+
+    def error(self) -> float:
+        """The mean position error (m) of the moving frames after the last tick."""
+        return ts.mean_distance([self.robot.get_T_world_frame(frame)[:3, 3]
+                                 for _, frame, _, _ in self.moving], self.targets)
 
 
 def run(scenario_name: str, ticks: int = ts.TIMED_TICKS, warmup: int = ts.WARMUP_TICKS) -> dict:
     """Time `ticks` ticks after `warmup` untimed ones: median / p99 (us), error mean / max (mm)."""
     bench = PlacoTick(scenario_name)
-    bench.reset()
-    for k in range(warmup):
-        bench.tick(k)
-        bench.after_tick()
-    times, errors = np.empty(ticks), np.empty(ticks)
-    clock = time.perf_counter
-    for i, k in enumerate(range(warmup, warmup + ticks)):
-        start = clock()
-        errors[i] = bench.tick(k)
-        times[i] = clock() - start
-        bench.after_tick()
+    times, errors = ts.time_ticks(bench, ticks, warmup)
     out = {
         "scenario": scenario_name,
         "median_us": 1e6 * float(np.median(times)),
