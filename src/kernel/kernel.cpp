@@ -319,20 +319,22 @@ bool bind_daqp(const std::string &path) {
 // or row let go; else the worst violation taken, a coordinate outside its bounds put at that
 // bound or a row that does not hold held. Without rows it is tried once: there daqp's warm
 // start costs less than the factorisations mending takes (tried: mending made TALOS's
-// box-only tick 1.3x slower, and its collision tick's QP 0.6 of what it was). (With nothing
-// active, daqp's first step is this very factorisation: left to it.)
+// box-only tick 1.3x slower, and its collision tick's QP 0.6 of what it was). With nothing
+// active daqp's first step is this very factorisation, so the guess is left out then, unless
+// unconstrained_too: a reduced QP (Daqp.reduce), whose rows daqp's set-up also multiplies
+// (the hierarchy's levels 0.95 of their time with it).
 // row_lam (with row_active): the rows' multipliers as daqp gives them (> 0 at the upper
 // bound, < 0 at the lower, 0 inactive), written when the guess holds.
 struct ActiveSetGuess {
   bool solve(const double *Hp, const double *g, const double *lb, const double *ub,
              const int *active, Eigen::Index n, const double *rows, const double *lower,
              const double *upper, Eigen::Index k, double *xp, const int *row_active = nullptr,
-             double *row_lam = nullptr) {
+             double *row_lam = nullptr, bool unconstrained_too = false) {
     bound_.assign(active, active + n);
     held_.assign(size_t(k), 0);
     factored_.clear();  // (a new H)
     if (row_active != nullptr) std::copy_n(row_active, k, held_.begin());
-    if (std::all_of(held_.begin(), held_.end(), [](int a) { return a == 0; }) &&
+    if (!unconstrained_too && std::all_of(held_.begin(), held_.end(), [](int a) { return a == 0; }) &&
         std::all_of(active, active + n, [](int a) { return a == 0; }))
       return false;
     for (int attempt = 0; attempt <= (row_active != nullptr ? MENDS : 0); ++attempt) {
@@ -642,7 +644,7 @@ class Daqp {
       for (Eigen::Index i = 0; i < k; ++i) active_[nf + i] = active[S_[m + i]];
       *guessed = guess->solve(Hr_.data(), gr.data(), lower_.data(), upper_.data(),
                               active_.data(), nr, A_.data(), lower_.data() + nr,
-                              upper_.data() + nr, rows, z_.data());
+                              upper_.data() + nr, rows, z_.data(), nullptr, nullptr, true);
       if (*guessed) flag = 1;
     }
     if (flag == 0) {
