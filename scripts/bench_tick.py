@@ -231,19 +231,24 @@ class WbikCollisionTick:
             t.set_target_from_configuration(self.conf)
         self.start = [t.target.copy() for t, _ in self.hands]
 
-    def tick(self, k: int) -> float:
+    def tick(self, k: int) -> None:
+        """Run tick k: the hands' target positions (their orientations kept), one step."""
         t = k * self.dt
+        self.targets = []
         for (task, hand), pose0 in zip(self.hands, self.start):
-            task.set_target(pin.SE3(pose0.rotation,
-                                    self.cs.hand_target(pose0.translation, hand, t)))
-        conf = self.conf
-        self.solver.step(conf, self.dt)  # solve, then integrate
+            target = self.cs.hand_target(pose0.translation, hand, t)
+            task.set_target_position(target)
+            self.targets.append(target)
+        self.solver.step(self.conf, self.dt)  # solve, then integrate
         report = self.solver.report
         self.relaxed_ticks += bool(report.relaxed)
         self.shortened_ticks += getattr(report, "step_fraction", 1.0) < 1.0
-        return sum(np.linalg.norm(conf.frame_pose(task.frame_id).translation
-                                  - task.target.translation)
-                   for task, _ in self.hands) / len(self.hands)
+
+    def error(self) -> float:
+        """The mean position error (m) of the hands after the last tick."""
+        oMf = self.conf.data.oMf
+        return ts.mean_distance([oMf[task.frame_id].translation for task, _ in self.hands],
+                                self.targets)
 
 
 def time_ticks_checked(bench, ticks: int, warmup: int, checker, period: float = 0.0) -> tuple:
@@ -261,8 +266,9 @@ def time_ticks_checked(bench, ticks: int, warmup: int, checker, period: float = 
         if period > 0:
             time.sleep(max(0.0, start + period - clock()))
         start = clock()
-        errors[i] = bench.tick(warmup + i)
+        bench.tick(warmup + i)
         times[i] = clock() - start
+        errors[i] = bench.error()  # (untimed, as in ts.time_ticks)
         dmin[i], name = checker.min_distance(bench.q)
         if dmin[i] <= dmin[:i + 1].min():
             pair = name

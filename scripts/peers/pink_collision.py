@@ -77,14 +77,14 @@ class PinkCollisionTick:
             task.set_target_from_configuration(self.configuration)
         self.start = [t.transform_target_to_world.copy() for t, _ in self.hands]
 
-    def tick(self, k: int) -> float:
-        """Run tick k; the mean position error (m) of the hands to their current target."""
+    def tick(self, k: int) -> None:
+        """Run tick k: the hands' targets, solve, integrate (and update)."""
         t = k * self.dt
-        targets = []
+        self.targets = []
         for (task, hand), pose0 in zip(self.hands, self.start):
             p = cs.hand_target(pose0.translation, hand, t)
             task.set_target(pin.SE3(pose0.rotation, p))
-            targets.append(p)
+            self.targets.append(p)
         conf = self.configuration
         try:
             v = solve_ik(conf, self.tasks, self.dt, solver=self.solver, limits=self.limits,
@@ -93,6 +93,9 @@ class PinkCollisionTick:
             self.failures += 1
             v = np.zeros(self.model.nv)
         conf.update(pin.integrate(self.model, conf.q, v * self.dt))
-        oMf = conf.data.oMf
+
+    def error(self) -> float:
+        """The mean position error (m) of the hands after the last tick."""
+        oMf = self.configuration.data.oMf
         return float(sum(np.linalg.norm(oMf[i].translation - p)
-                         for i, p in zip(self.frame_ids, targets))) / len(targets)
+                         for i, p in zip(self.frame_ids, self.targets))) / len(self.targets)
