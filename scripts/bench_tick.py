@@ -149,7 +149,6 @@ def time_ticks(bench, ticks: int, warmup: int) -> tuple[np.ndarray, np.ndarray]:
     """Per-tick seconds and tracking errors (m) of `ticks` ticks after `warmup` untimed ones
     (the error measured after each tick, untimed: ts.time_ticks)."""
     times, errors = ts.time_ticks(bench, ticks, warmup)
-
     if isinstance(bench, WbikTick) and bench.solver.failures:
         print(f"  warning: {bench.solver.failures} failed solves", file=sys.stderr)
     return times, errors
