@@ -532,6 +532,17 @@ API_CASES = [  # (id, call(robot, others), expected text of the WbikError)
      "offset must be 3 finite numbers"),
     ("offset NaN", lambda r, o: wbik.PositionTask(r, "tool0", [0, np.nan, 0]),
      "offset must be finite numbers"),
+    # float64 arrays (a moving target's per-tick path, checked on plain floats)
+    ("CoM target NaN array", lambda r, o: wbik.ComTask(r).set_target(np.array([0, np.nan, 0.0])),
+     "CoM target must be finite numbers"),
+    ("position target inf array", lambda r, o: wbik.PositionTask(r, "tool0").set_target(
+        np.array([0, 0, -np.inf])), "target position must be finite numbers"),
+    ("frame target position huge", lambda r, o: _frame(r).set_target_position(
+        np.array([2e9, 0, 0])), "target position must be finite numbers"),
+    ("orientation target huge array", lambda r, o: wbik.OrientationTask(r, "tool0").set_target(
+        np.full((3, 3), 2e9)), "finite numbers of magnitude"),
+    ("posture target inf array", lambda r, o: wbik.PostureTask(r).set_target(np.full(6, np.inf)),
+     "nq = 6) must be finite numbers"),
     ("vector zero", lambda r, o: wbik.VectorTask(r, "tool0", [0, 0, 0]), "zero vector"),
     ("axis a string", lambda r, o: wbik.LookAtTask(r, "tool0", "x"), "axis must be numbers"),
     ("CoM axes a number", lambda r, o: wbik.ComTask(r, axes=5), "CoM axes must be letters"),

@@ -13,6 +13,8 @@ import numpy as np
 # The largest magnitude any number given to wbik may have (a position, a weight, a time ...):
 # far beyond any robot, far below where squares and sums overflow.
 LARGEST = 1e9
+# numpy's float64 (an array of it is read as given)
+FLOAT = np.dtype(np.float64)
 # Numbers of smaller magnitude (but 0) are subnormal: not representable at full precision.
 SMALLEST = sys.float_info.min
 # How much of an offending value a message quotes.
@@ -95,17 +97,27 @@ def number(value, what: str, *, low: float | None = None, high: float | None = N
     return x
 
 
+def bounded(a: np.ndarray) -> bool:
+    """Whether every value of a float array is finite and of magnitude at most LARGEST."""
+    if a.size <= 64:  # (plain floats: a fifth of numpy's two passes on a few numbers)
+        return all(-LARGEST <= x <= LARGEST for x in a.ravel().tolist())  # (False for NaN)
+    return bool(np.all(np.isfinite(a)) and np.max(np.abs(a)) <= LARGEST)
+
+
 def array(value, what: str, shape: tuple | None = None, *, low: float | None = None) -> np.ndarray:
     """A user's array of numbers as floats, checked: numbers only (no booleans, no strings),
     of the given shape (a flat size when ``shape`` is one int in a tuple), finite, of
     magnitude at most LARGEST, each >= low when given."""
-    try:
-        a = np.array(value, dtype=float)
-        kinds = np.asarray(value).dtype.kind
-    except (TypeError, ValueError, OverflowError):
-        raise WbikError(f"{what} must be numbers, got {shorten(value)}") from None
-    if kinds not in "iuf":  # booleans, strings, objects (None, ...)
-        raise WbikError(f"{what} must be numbers, got {shorten(value)}")
+    if type(value) is np.ndarray and value.dtype is FLOAT:  # (a moving target's, per tick)
+        a = value.copy()
+    else:
+        try:
+            a = np.array(value, dtype=float)
+            kinds = np.asarray(value).dtype.kind
+        except (TypeError, ValueError, OverflowError):
+            raise WbikError(f"{what} must be numbers, got {shorten(value)}") from None
+        if kinds not in "iuf":  # booleans, strings, objects (None, ...)
+            raise WbikError(f"{what} must be numbers, got {shorten(value)}")
     if shape is not None:
         if len(shape) == 1:
             a = a.reshape(-1)
@@ -113,7 +125,7 @@ def array(value, what: str, shape: tuple | None = None, *, low: float | None = N
             want = f"{shape[0]} numbers" if len(shape) == 1 else "x".join(map(str, shape))
             got = f"{a.size}" if len(shape) == 1 else "x".join(map(str, a.shape)) or "a scalar"
             raise WbikError(f"{what} must be {want}, got {got}: {shorten(value)}")
-    if a.size and not (np.all(np.isfinite(a)) and np.max(np.abs(a)) <= LARGEST):
+    if a.size and not bounded(a):
         raise WbikError(f"{what} must be finite numbers of magnitude at most {LARGEST:g}, "
                         f"got {shorten(value)}")
     if low is not None and a.size and np.min(a) < low:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..configuration import Configuration
-from ..errors import LARGEST, WbikError, array, number, shorten
+from ..errors import FLOAT, LARGEST, WbikError, array, number, shorten
 from ..robot import Robot
 
 def as_weight(value, dim: int, what: str = "weight") -> np.ndarray:
@@ -29,14 +29,11 @@ def as_weight(value, dim: int, what: str = "weight") -> np.ndarray:
     return w
 
 
-_FLOAT = np.dtype(np.float64)
-
-
 def plain_vector3(value) -> bool:
     """Whether value is a float array of 3 finite numbers of magnitude at most LARGEST,
     checked on plain floats (a moving target's per-tick path: a tenth of ``array``'s checks,
     which say what is wrong with the rest)."""
-    if type(value) is not np.ndarray or value.shape != (3,) or value.dtype is not _FLOAT:
+    if type(value) is not np.ndarray or value.shape != (3,) or value.dtype is not FLOAT:
         return False
     x, y, z = value.tolist()
     return x * x + y * y + z * z <= LARGEST * LARGEST  # (False for NaN and infinity)
