@@ -320,9 +320,11 @@ bool bind_daqp(const std::string &path) {
 // bound or a row that does not hold held. Without rows it is tried once: there daqp's warm
 // start costs less than the factorisations mending takes (tried: mending made TALOS's
 // box-only tick 1.3x slower, and its collision tick's QP 0.6 of what it was). With nothing
-// active daqp's first step is this very factorisation, so the guess is left out then, unless
-// unconstrained_too: a reduced QP (Daqp.reduce), whose rows daqp's set-up also multiplies
-// (the hierarchy's levels 0.95 of their time with it).
+// active the guess is the unconstrained minimiser: tried on a box-only QP (one Cholesky
+// factor, where daqp's set-up also inverts it: G1's tick 0.91 of its time, the arms' 0.94)
+// and on a reduced QP (unconstrained_too: Daqp.reduce, whose rows daqp's set-up also
+// multiplies; the hierarchy's levels 0.95), not on a QP with rows of its own (collision
+// rows: the minimiser seldom holds them all, and TALOS's collision tick took 1.26x as long).
 // row_lam (with row_active): the rows' multipliers as daqp gives them (> 0 at the upper
 // bound, < 0 at the lower, 0 inactive), written when the guess holds.
 struct ActiveSetGuess {
@@ -334,8 +336,9 @@ struct ActiveSetGuess {
     held_.assign(size_t(k), 0);
     factored_.clear();  // (a new H)
     if (row_active != nullptr) std::copy_n(row_active, k, held_.begin());
-    if (!unconstrained_too && std::all_of(held_.begin(), held_.end(), [](int a) { return a == 0; }) &&
-        std::all_of(active, active + n, [](int a) { return a == 0; }))
+    const auto none = [](int a) { return a == 0; };
+    if (k > 0 && !unconstrained_too && std::all_of(held_.begin(), held_.end(), none) &&
+        std::all_of(active, active + n, none))
       return false;
     for (int attempt = 0; attempt <= (row_active != nullptr ? MENDS : 0); ++attempt) {
       const int verdict = attempt_at(Hp, g, lb, ub, n, rows, lower, upper, k, xp);
