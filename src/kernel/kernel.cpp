@@ -112,7 +112,6 @@ class Array {
     if (!caster.from_python(src, flags, cleanup)) return false;
     const Fallback &a = caster.value;
     if (a.ndim() > MAX_DIMS) return false;
-    owner_ = nb::borrow(src);
     fallback_ = a;
     data_ = a.data();
     set_shape(a.ndim(), [&](size_t i) { return size_t(a.shape(i)); });
@@ -157,8 +156,8 @@ class Array {
     return false;
   }
 
-  nb::object owner_;
-  Fallback fallback_;  // (a converted array, when one was)
+  nb::object owner_;    // the array read through the buffer protocol, or
+  Fallback fallback_;  // the one nanobind imported (a converted copy, when it made one)
   T *data_ = nullptr;
   size_t size_ = 0, ndim_ = 0;
   std::array<size_t, MAX_DIMS> shape_{};

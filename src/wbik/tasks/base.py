@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..configuration import Configuration
-from ..errors import FLOAT, LARGEST, WbikError, array, number, shorten
+from ..errors import LARGEST, WbikError, array, number, shorten
 from ..robot import Robot
 
 def as_weight(value, dim: int, what: str = "weight") -> np.ndarray:
@@ -29,20 +29,8 @@ def as_weight(value, dim: int, what: str = "weight") -> np.ndarray:
     return w
 
 
-def plain_vector3(value) -> bool:
-    """Whether value is a float array of 3 finite numbers of magnitude at most LARGEST,
-    checked on plain floats (a moving target's per-tick path: a tenth of ``array``'s checks,
-    which say what is wrong with the rest)."""
-    if type(value) is not np.ndarray or value.shape != (3,) or value.dtype is not FLOAT:
-        return False
-    x, y, z = value.tolist()
-    return x * x + y * y + z * z <= LARGEST * LARGEST  # (False for NaN and infinity)
-
-
 def as_vector3(value, what: str) -> np.ndarray:
     """3 finite numbers of magnitude at most LARGEST, as a new float array."""
-    if plain_vector3(value):
-        return value.copy()
     v = array(value, what).reshape(-1)
     if v.size != 3:
         raise WbikError(f"{what} must be 3 finite numbers, got {shorten(value)}")

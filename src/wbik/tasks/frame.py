@@ -11,7 +11,7 @@ from .. import kernel
 from ..configuration import LOCAL, Configuration
 from ..errors import LARGEST, WbikError, array, shorten
 from ..robot import Robot
-from .base import Task, as_robot, as_vector3, as_weight, plain_vector3
+from .base import Task, as_robot, as_vector3, as_weight
 
 
 # How far from a rotation (|R^T R - I|, |det R - 1|) and from [0 0 0 1] a given matrix may
@@ -121,10 +121,9 @@ class FrameTask(Task):
 
     def set_target_position(self, position) -> None:
         """Move the target's origin to ``position`` (3 numbers, m, world frame), its
-        orientation kept: a moving position target in a fifth of the time of a new SE3."""
+        orientation kept."""
         target = self.target.copy()
-        target.translation = position if plain_vector3(position) else \
-            as_vector3(position, "target position")
+        target.translation = as_vector3(position, "target position")
         self.target = target
 
     def _target_from(self, conf: Configuration) -> None:
