@@ -897,8 +897,10 @@ def test_the_closed_forms_branches_and_ik_results_are_the_same_on_both_paths(
 def test_collision_distances_and_rows_are_the_same_on_both_paths(monkeypatch, name):
     """The narrow phase (Coal's margin test, then its distance) and the distance rows:
     the same pairs, distances, witness points and normals exactly, the rows to 1e-12, and
-    the step check's pair distances exactly; TALOS's own pairs, the panda against a ball, a
-    box carried by its hand and the floor (a half-space, outside the broad phase)."""
+    the step check's pair distances exactly, also when the kernel takes a distance from its
+    last computation at the same placements and warm start (its memo); TALOS's own pairs,
+    the panda against a ball, a box carried by its hand and the floor (a half-space,
+    outside the broad phase)."""
     robot = load(name)
     obstacles = [] if name == "talos" else [
         wbik.Obstacle("ball", "sphere", pin.SE3(np.eye(3), np.array([0.4, 0.0, 0.5])),
@@ -920,10 +922,12 @@ def test_collision_distances_and_rows_are_the_same_on_both_paths(monkeypatch, na
         assert ours.rows.shape == reference.rows.shape
         assert np.max(np.abs(ours.rows - reference.rows), initial=0.0) <= 1e-12 * scale
         some = list(range(0, len(scenes[True].pairs), 7))
-        assert np.array_equal(scenes[True].pair_distances(conf, some),
-                              scenes[False].pair_distances(conf, some))
+        for _ in range(2):  # (the second time, at the same placements, from the kernel's memo)
+            assert np.array_equal(scenes[True].pair_distances(conf, some),
+                                  scenes[False].pair_distances(conf, some))
         found += len(ours)
     assert found >= 50
+    assert scenes[True]._compiled.reused >= 25 * len(some)
 
 
 def _talos_hands_through(robot, scene, ticks: int = 60, defer: bool = True,

@@ -1853,6 +1853,20 @@ nb::object checked_pose(nb::handle pose, double tolerance, double largest) {
   return nb::steal(bp::incref(copy.ptr()));
 }
 
+// A new pin.SE3 with the rotation of `pose` (a pin.SE3) and `position` as its translation
+// (FrameTask.set_target_position's per-tick path), when position is 3 finite numbers of
+// magnitude at most `largest` (what wbik.errors.as_vector3 accepts); None otherwise (not an
+// SE3, another size, NaN, too large), for as_vector3 to say what is wrong.
+nb::object moved_pose(nb::handle pose, Values position, double largest) {
+  void *M = bp::converter::get_lvalue_from_python(
+      pose.ptr(), bp::converter::registered<pinocchio::SE3>::converters);
+  if (M == nullptr || position.size() != 3) return nb::none();
+  const Eigen::Map<const Eigen::Vector3d> p(position.data());
+  if (!(p.cwiseAbs().maxCoeff() <= largest)) return nb::none();  // (NaN compares false)
+  bp::object moved{pinocchio::SE3(static_cast<const pinocchio::SE3 *>(M)->rotation(), p)};
+  return nb::steal(bp::incref(moved.ptr()));
+}
+
 // A closed form's solutions as configurations, as AnalyticIK._branches gives them (the same
 // operations, so the same numbers): each angle of a solution Q (a row of the chain's angles)
 // shifted by the whole turns nearest the reference's angle; when some angle is then outside
@@ -2264,6 +2278,7 @@ class CollisionNarrow {
     floor_.assign(pairs, -INFINITY);
     out_.assign(pairs, 0);
     kept_guess_.assign(pairs, 0);
+    memo_.resize(pairs);
     for (const pinocchio::CollisionPair &ids : geometry_.collisionPairs)
       shapes_.push_back(
           geometry_.geometryObjects[ids.first].geometry->getObjectType() == coal::OT_GEOM &&
@@ -2586,6 +2601,7 @@ class CollisionNarrow {
   }
 
   size_t skipped() const { return skipped_; }
+  size_t reused() const { return reused_.load(); }
   size_t threads() const { return pool_.threads(); }
   size_t worker_queries() const { return pool_.worker_items(); }
   size_t tested() const { return tested_; }
@@ -2764,13 +2780,33 @@ class CollisionNarrow {
   // too). So once a pair has been in range its distance and witness points are a function
   // of its placements alone, whichever passes computed it since: a deferred pair computed
   // late gets the numbers of a pass without deferral, the Python path's (its _narrow).
+  //
+  // Coal's result is a function of the two placements and the warm start it starts from:
+  // when both are, bit for bit, those of the pair's last computation, that computation's
+  // result is taken (Memo). A pass at the q the step check tried last (the step it let the
+  // robot take) finds so the distances that check computed there.
   double distance(pinocchio::PairIndex pair, double keep = -INFINITY) {
     coal::DistanceRequest &request = gdata_.distanceRequests[pair];
     const coal::Vec3s guess = request.cached_gjk_guess;
     const coal::support_func_guess_t support_guess = request.cached_support_func_guess;
-    const double d = pinocchio::computeDistance(geometry_, gdata_, pair).min_distance;
+    const pinocchio::CollisionPair &ids = geometry_.collisionPairs[pair];
+    const pinocchio::SE3 &Ma = gdata_.oMg[ids.first], &Mb = gdata_.oMg[ids.second];
+    Memo &memo = memo_[pair];
+    coal::DistanceResult &result = gdata_.distanceResults[pair];
+    if (memo.valid && memo.guess == guess && memo.support_guess == support_guess &&
+        memo.a == Ma && memo.b == Mb) {
+      result = memo.result;
+      reused_.fetch_add(1, std::memory_order_relaxed);
+    } else {
+      pinocchio::computeDistance(geometry_, gdata_, pair);
+      memo = Memo{true, Ma, Mb, guess, support_guess, request.cached_gjk_guess,
+                  request.cached_support_func_guess, result};
+    }
+    const double d = result.min_distance;
     if (d < keep && !kept_guess_[pair]) {
       kept_guess_[pair] = 1;
+      request.cached_gjk_guess = memo.guess_after;
+      request.cached_support_func_guess = memo.support_guess_after;
     } else {
       request.cached_gjk_guess = guess;
       request.cached_support_func_guess = support_guess;
@@ -2935,6 +2971,18 @@ class CollisionNarrow {
   std::vector<double> floor_;   // per pair: a lower bound of its distance at placed_ (m)
   std::vector<char> out_;       // per pair: out of range when last computed
   std::vector<char> kept_guess_;  // per pair: its GJK warm start kept (see distance)
+  // per pair: its last distance computation, from what it started (see distance)
+  struct Memo {
+    bool valid = false;
+    pinocchio::SE3 a, b;  // the placements
+    coal::Vec3s guess;    // the warm start
+    coal::support_func_guess_t support_guess;
+    coal::Vec3s guess_after;  // the warm start it ended with
+    coal::support_func_guess_t support_guess_after;
+    coal::DistanceResult result;
+  };
+  std::vector<Memo> memo_;
+  std::atomic<size_t> reused_{0};  // distances taken from memo_ so far
   std::vector<char> shapes_;    // per pair: both geometries shapes (no mesh, height field, octree)
   std::vector<Placed> placed_;  // per pair
   std::vector<pinocchio::SE3> seen_;  // per geometry: its placement at the last pass
@@ -3213,6 +3261,8 @@ NB_MODULE(_kernel, m) {
   m.def("step_end_error", &step_end_error, nb::arg("model"), nb::arg("data"), nb::arg("q"),
         nb::arg("dq"), nb::arg("frames"), nb::arg("poses"), nb::arg("surface"));
   m.def("frame_errors", &frame_errors, nb::arg("data"), nb::arg("frame"), nb::arg("target"));
+  m.def("moved_pose", &moved_pose, nb::arg("pose").none(), nb::arg("position"),
+        nb::arg("largest"));
   m.def("checked_pose", &checked_pose, nb::arg("pose").none(), nb::arg("tolerance"),
         nb::arg("largest"));
   m.def("clip", &clip, nb::arg("x"), nb::arg("lb"), nb::arg("ub"), nb::arg("out"));
@@ -3238,6 +3288,7 @@ NB_MODULE(_kernel, m) {
       .def("last", [](const CollisionNarrow &n) { return n.last().arrays(); })
       .def_prop_ro("skipped", &CollisionNarrow::skipped)
       .def_prop_ro("tested", &CollisionNarrow::tested)
+      .def_prop_ro("reused", &CollisionNarrow::reused)
       .def_prop_ro("seconds", [](const CollisionNarrow &n) {
         const auto &t = n.seconds();
         return nb::make_tuple(t[0], t[1], t[2]);
