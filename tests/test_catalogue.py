@@ -176,6 +176,10 @@ def test_a_frame_tasks_target_position_moves_its_origin_only(robots):
     assert np.array_equal(task.target.translation, [0.2, -0.3, 0.6])
     assert np.array_equal(task.target.rotation, before.rotation)
     assert np.array_equal(kept.translation, [0.4, 0.1, 0.5])  # the old target untouched
+    for given in (np.arange(6.0)[::2], np.array([[0.0, 2.0, 4.0]]), np.array([0, 2, 4])):
+        task.set_target_position(given)  # (strided, 2-D, integers: as numpy holds them)
+        assert np.array_equal(task.target.translation, [0.0, 2.0, 4.0])
+        assert np.array_equal(task.target.rotation, before.rotation)
     task.set_target_position([1, 2, 3])  # any 3 numbers
     assert np.array_equal(task.target.translation, [1.0, 2.0, 3.0])
     for bad, message in (([1.0, np.nan, 0.0], "finite"), (np.array([np.inf, 0.0, 0.0]), "finite"),

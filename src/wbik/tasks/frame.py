@@ -9,7 +9,7 @@ import pinocchio as pin
 
 from .. import kernel
 from ..configuration import LOCAL, Configuration
-from ..errors import LARGEST, WbikError, array, shorten
+from ..errors import FLOAT, LARGEST, WbikError, array, shorten
 from ..robot import Robot
 from .base import Task, as_robot, as_vector3, as_weight
 
@@ -122,6 +122,13 @@ class FrameTask(Task):
     def set_target_position(self, position) -> None:
         """Move the target's origin to ``position`` (3 numbers, m, world frame), its
         orientation kept."""
+        if (self._compiled and type(position) is np.ndarray and position.dtype is FLOAT
+                and kernel.compiled is not None):
+            # (a moving target's per-tick path: the kernel's check and copy, a third the time)
+            moved = kernel.compiled.moved_pose(self.target, position, LARGEST)
+            if moved is not None:
+                self.target = moved
+                return
         target = self.target.copy()
         target.translation = as_vector3(position, "target position")
         self.target = target
