@@ -251,14 +251,17 @@ class WbikCollisionTick:
 
 
 def time_ticks_checked(bench, ticks: int, warmup: int, checker, period: float = 0.0) -> tuple:
-    """time_ticks, plus the minimum pair distance (checker, after each tick, untimed).
-    period > 0: each timed tick starts `period` seconds after the last, as in a control
-    loop (the wait untimed); 0: back to back."""
+    """time_ticks, plus the minimum pair distance at each tick's q (checker, over the q's
+    kept, after the timed loop: a check over every pair between ticks would evict the
+    tick's data from the caches and let the scene's worker thread fall asleep, as a
+    control loop's other work may, which --period times). period > 0: each timed tick
+    starts `period` seconds after the last, as in a control loop (the wait untimed); 0:
+    back to back."""
     bench.reset()
     for k in range(warmup):
         bench.tick(k)
     times, errors, dmin = np.empty(ticks), np.empty(ticks), np.empty(ticks)
-    pair = None
+    qs = np.empty((ticks, len(bench.q)))
     clock = time.perf_counter
     start = clock()
     for i in range(ticks):
@@ -268,7 +271,10 @@ def time_ticks_checked(bench, ticks: int, warmup: int, checker, period: float = 
         bench.tick(warmup + i)
         times[i] = clock() - start
         errors[i] = bench.error()  # (untimed, as in ts.time_ticks)
-        dmin[i], name = checker.min_distance(bench.q)
+        qs[i] = bench.q
+    pair = None
+    for i, q in enumerate(qs):
+        dmin[i], name = checker.min_distance(q)
         if dmin[i] <= dmin[:i + 1].min():
             pair = name
     return times, errors, dmin, pair
