@@ -478,6 +478,13 @@ struct ActiveSetGuess {
   Eigen::LLT<Eigen::MatrixXd> schur_;
 };
 
+// A QP's H as A^T A + diag(d): A row-major, rows x n (a hierarchy level's rows and diagonal)
+struct Factors {
+  const double *A;
+  Eigen::Index rows;
+  const double *d;
+};
+
 // daqp's solve with fixed settings (daqp's defaults but primal_tol and eps_prox), called as
 // daqp.solve is: minimise 1/2 x'Hx + g'x subject to lower <= [x[:ms]; A x] <= upper, where
 // ms = len(upper) - rows of A are simple bounds and sense 5 marks an equality.
@@ -524,6 +531,7 @@ class Daqp {
   }
 
   static constexpr int NOT_REDUCED = -1000;  // reduce's flag: the elimination does not apply
+  static constexpr double FREE_PIVOT = 0.1;  // reduce's pivoting threshold (see there)
 
   // reduced's work on raw arrays (row-major C: mc x n, E: m x n): daqp's exitflag on the
   // reduced QP (> 0: x written), or NOT_REDUCED.
@@ -533,12 +541,14 @@ class Daqp {
   // held).
   // warm: solve_rows' (its n bounds, then the mc rows of C), daqp's start on the reduced QP.
   // diagonal_H: H is diagonal (a level of diagonal tasks alone).
+  // factors: H's factors A^T A + diag(d) (a hierarchy level's rows), through which the reduced
+  // H is formed when that takes fewer products (a level of few rows: a hand level's 12).
   int reduce(const double *H, const double *g, const double *lbv, const double *ubv,
              const double *C, Eigen::Index mc, const double *lv, const double *uv,
              const double *E, Eigen::Index m, const double *f, Eigen::Index n,
              double rank_tolerance, double *x, const int *active = nullptr,
              ActiveSetGuess *guess = nullptr, bool *guessed = nullptr, const int *warm = nullptr,
-             bool diagonal_H = false) {
+             bool diagonal_H = false, const Factors *factors = nullptr) {
     Eigen::Map<const RowMatrix> Hm(H, n, n), Em(E, m, n), Cm(C, mc, n);
     S_.clear();
     F_.clear();
@@ -546,11 +556,24 @@ class Daqp {
     const Eigen::Index s = S_.size(), nf = F_.size(), k = s - m;
     if (k <= 0) return NOT_REDUCED;
     // P E_S^T = [L_1; L_2] U, Gaussian elimination with partial pivoting in place (as
-    // LAPACK's getrf); the pivots reorder S, the basic coordinates first
+    // LAPACK's getrf); the pivots reorder S, the basic coordinates first. A pivot on a
+    // coordinate the last step held at a bound gives way to the largest on a free one within
+    // FREE_PIVOT of it (the growth of the factors stays bounded): the bounds then stay on the
+    // reduced QP's own coordinates, where the active-set guess holds them (it takes every row
+    // inactive), and the reduced QP is the same (TALOS's posture level: the guess decides
+    // 2003 of 2050 ticks against 991).
     lu_ = Em(Eigen::all, S_).transpose();
     for (Eigen::Index j = 0; j < m; ++j) {
       Eigen::Index pivot;
-      lu_.col(j).tail(s - j).cwiseAbs().maxCoeff(&pivot);
+      const double largest = lu_.col(j).tail(s - j).cwiseAbs().maxCoeff(&pivot);
+      if (active != nullptr && active[S_[j + pivot]] != 0) {
+        double best = -1.0;
+        Eigen::Index at = -1;
+        for (Eigen::Index i = j; i < s; ++i)
+          if (active[S_[i]] == 0 && std::abs(lu_(i, j)) > best)
+            best = std::abs(lu_(i, j)), at = i - j;
+        if (at >= 0 && best >= FREE_PIVOT * largest) pivot = at;
+      }
       if (pivot > 0) {
         lu_.row(j).swap(lu_.row(j + pivot));
         std::swap(S_[j], S_[j + pivot]);
@@ -589,6 +612,32 @@ class Daqp {
       Hr_.bottomRightCorner(k, k).noalias() = W_.transpose() * HZ_;
       Hr_.bottomRightCorner(k, k).diagonal() += d_S_.tail(k);
       gS.head(m) += d_S_.head(m).cwiseProduct(x0);
+    } else if (factors != nullptr && factors->rows * (m + k) < m * (s + k)) {
+      // Z^T (A^T A + D) Z = (A Z)^T (A Z) + Z^T D Z, and H x_0 = A^T (A x_0) + D x_0: the
+      // products on the level's few rows rather than on H's s columns
+      const Eigen::Map<const RowMatrix> Af(factors->A, factors->rows, n);
+      const Eigen::Map<const Eigen::VectorXd> d(factors->d, n);
+      A_S_ = Af(Eigen::all, S_);
+      P_.noalias() = A_S_.leftCols(m) * W_;  // A_S Z
+      P_ += A_S_.rightCols(k);
+      d_S_.resize(s);
+      for (Eigen::Index i = 0; i < s; ++i) d_S_[i] = d[S_[i]];
+      Hr_.topLeftCorner(nf, nf) = Hm(F_, F_);
+      Hr_.bottomRightCorner(k, k).noalias() = P_.transpose() * P_;
+      if ((d_S_.head(m).array() != 0.0).any()) {
+        HZ_.noalias() = d_S_.head(m).asDiagonal() * W_;  // D_B W
+        Hr_.bottomRightCorner(k, k).noalias() += W_.transpose() * HZ_;
+      }
+      Hr_.bottomRightCorner(k, k).diagonal() += d_S_.tail(k);
+      Ax0_.noalias() = A_S_.leftCols(m) * x0;
+      gS.noalias() += A_S_.transpose() * Ax0_;
+      gS.head(m) += d_S_.head(m).cwiseProduct(x0);
+      if (nf) {
+        A_F_ = Af(Eigen::all, F_);
+        Hr_.topRightCorner(nf, k).noalias() = A_F_.transpose() * P_;
+        Hr_.bottomLeftCorner(k, nf) = Hr_.topRightCorner(nf, k).transpose();
+        gr.head(nf).noalias() += A_F_.transpose() * Ax0_;
+      }
     } else {
       H_SS_ = Hm(S_, S_);
       H_FS_ = Hm(F_, S_);
@@ -728,9 +777,9 @@ class Daqp {
   size_t iterations_ = 0;
   // reduced's work: the involved and free coordinates, the LU, the reduced problem
   std::vector<Eigen::Index> S_, F_;
-  Eigen::MatrixXd lu_, W_, H_SS_, H_FS_, C_S_, HZ_;
+  Eigen::MatrixXd lu_, W_, H_SS_, H_FS_, C_S_, HZ_, A_S_, A_F_, P_;
   RowMatrix Hr_, A_;
-  Eigen::VectorXd upper_, lower_, z_, x0_, gr_, gS_, Cx0_, d_S_;
+  Eigen::VectorXd upper_, lower_, z_, x0_, gr_, gS_, Cx0_, d_S_, Ax0_;
   std::vector<int> sense_, active_;
   std::vector<double> bounds_upper_, bounds_lower_;  // solve_rows': the box and the rows
   std::vector<int> rows_sense_;
@@ -1609,11 +1658,12 @@ class Hierarchy {
         }
         // the equalities eliminated on the level's own H (where the conditioning vanishes),
         // else the conditioned QP (HierarchicalSolver._solve_level, which this mirrors)
+        const Factors factors{level.A_buf_.data(), level.m_, level.h_diagonal_.data()};
         flag = w.daqp.reduce(H.data(), g.data(), lb_.data(), ub_.data(), w.R.data(),
                              Eigen::Index(mi), w.lower.data(), w.upper.data(),
                              w.R.data() + mi * size_t(n), Eigen::Index(mr - mi),
                              w.lower.data() + mi, n, rank_tolerance, x.data(), active, guess,
-                             &guessed, warm, level.m_ == 0);
+                             &guessed, warm, level.m_ == 0, &factors);
         if (flag <= 0 || !std::isfinite(x.sum())) {
           guessed = false;
           H_ = H;
