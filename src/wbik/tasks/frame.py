@@ -124,7 +124,7 @@ class FrameTask(Task):
         orientation kept."""
         if (self._compiled and type(position) is np.ndarray and position.dtype is FLOAT
                 and kernel.compiled is not None):
-            # (a moving target's per-tick path: the kernel's check and copy, a third the time)
+            # (a moving target's per-tick path: the kernel's check and copy, a sixth of the time)
             moved = kernel.compiled.moved_pose(self.target, position, LARGEST)
             if moved is not None:
                 self.target = moved
