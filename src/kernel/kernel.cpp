@@ -199,13 +199,20 @@ void set_attr(nb::handle obj, PyObject *name, PyObject *value) {
   if (PyObject_SetAttr(obj.ptr(), name, value) != 0) throw nb::python_error();
 }
 
-// A Pinocchio object (pin.Model, pin.Data, pin.SE3) as the C++ object it wraps.
+// The C++ object a Pinocchio object (pin.Model, pin.Data, pin.SE3) wraps, or null when obj
+// is not one (one converter lookup: bp::extract's check() and its call would each make one).
+template <class T>
+T *wrapped_or_null(nb::handle obj) {
+  return static_cast<T *>(
+      bp::converter::get_lvalue_from_python(obj.ptr(), bp::converter::registered<T>::converters));
+}
+
+// ... or a TypeError
 template <class T>
 T &wrapped(nb::handle obj, const char *what) {
-  // (one converter lookup: bp::extract's check() and its call would each make one)
-  void *p = bp::converter::get_lvalue_from_python(obj.ptr(), bp::converter::registered<T>::converters);
+  T *p = wrapped_or_null<T>(obj);
   if (p == nullptr) throw nb::type_error((std::string("expected ") + what).c_str());
-  return *static_cast<T *>(p);
+  return *p;
 }
 
 // A float64 numpy array of `size` values (a task's target), read without a copy when it is one.
@@ -1890,9 +1897,9 @@ nb::tuple frame_errors(nb::handle data_obj, Eigen::Index frame, nb::handle targe
 // `tolerance` and whose translation is at most `largest` long (what wbik.tasks.frame.as_pose
 // accepts as is); None otherwise (not an SE3, not rigid, NaN), for as_pose to say what is wrong.
 nb::object checked_pose(nb::handle pose, double tolerance, double largest) {
-  bp::extract<const pinocchio::SE3 &> get(pose.ptr());
-  if (!get.check()) return nb::none();
-  const pinocchio::SE3 &M = get();
+  const pinocchio::SE3 *given = wrapped_or_null<pinocchio::SE3>(pose);
+  if (given == nullptr) return nb::none();
+  const pinocchio::SE3 &M = *given;
   const Eigen::Matrix3d &R = M.rotation();
   const bool rigid = ((R * R.transpose() - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() <=
                       tolerance) &&
@@ -1908,12 +1915,11 @@ nb::object checked_pose(nb::handle pose, double tolerance, double largest) {
 // magnitude at most `largest` (what wbik.errors.as_vector3 accepts); None otherwise (not an
 // SE3, another size, NaN, too large), for as_vector3 to say what is wrong.
 nb::object moved_pose(nb::handle pose, Values position, double largest) {
-  void *M = bp::converter::get_lvalue_from_python(
-      pose.ptr(), bp::converter::registered<pinocchio::SE3>::converters);
+  const pinocchio::SE3 *M = wrapped_or_null<pinocchio::SE3>(pose);
   if (M == nullptr || position.size() != 3) return nb::none();
   const Eigen::Map<const Eigen::Vector3d> p(position.data());
   if (!(p.cwiseAbs().maxCoeff() <= largest)) return nb::none();  // (NaN compares false)
-  bp::object moved{pinocchio::SE3(static_cast<const pinocchio::SE3 *>(M)->rotation(), p)};
+  bp::object moved{pinocchio::SE3(M->rotation(), p)};
   return nb::steal(bp::incref(moved.ptr()));
 }
 
