@@ -804,9 +804,9 @@ def test_deferred_collision_rows_change_no_step_and_no_report(monkeypatch, robot
     its step (CollisionAvoidance.defer_rows; the step checked after the solve): on TALOS's
     hands driven through each other, the same q, step fractions, rows and distances tick
     for tick as with every row written, read between ticks or not; rows were deferred,
-    some computed after a solve and their ticks solved again; every enabled pair
-    recomputed with plain Pinocchio stays at least d_s - 1 mm apart, and the twin run
-    without avoidance crosses."""
+    some computed after a solve, some of their ticks solved again (daqp's step); every
+    enabled pair recomputed with plain Pinocchio stays at least d_s - 1 mm apart, and the
+    twin run without avoidance crosses."""
     monkeypatch.setenv("WBIK_KERNEL", "1")
     robot, TICKS = robots("talos"), 150
     # (a scene each: a pair's GJK warm start is the one its first distance in range ended with)
@@ -821,8 +821,8 @@ def test_deferred_collision_rows_change_no_step_and_no_report(monkeypatch, robot
         assert a[1] == b[1] == c[1] and a[2] == b[2] and np.array_equal(a[3], b[3])
     assert sum(a[1] < 1 for a in every) >= 5  # (steps shortened: the step check ran)
     damper = unread_avoidance._compiled
-    assert damper.resolved >= 5 and damper.solved_again >= 5, (damper.resolved,
-                                                                 damper.solved_again)
+    # (some ticks solved again: rows computed after the solve that daqp's step needs)
+    assert damper.resolved > damper.solved_again >= 5, (damper.resolved, damper.solved_again)
     assert avoidance._compiled.resolved >= 5
     qs = np.array([a[0] for a in deferred])
     d = self_distances(robot, qs[::3], scene.pair_names)

@@ -2422,7 +2422,7 @@ class CollisionNarrow {
   };
   // Which pairs a pass defers: those in range once before, at least `least` apart by their
   // coherence bound `lower`, whose row lets them close by allowed(lower) = slope (lower -
-  // aim), at least twice what the last tick's step closed them by (closes_within). Whether the
+  // aim), at least what the last tick's step closed them by (closes_within). Whether the
   // new step closes them by more is checked after the solve.
   struct Deferral {
     double slope = 0, aim = 0, least = INFINITY;
@@ -2909,8 +2909,10 @@ class CollisionNarrow {
       return false;
     const pinocchio::CollisionPair &ids = geometry_.collisionPairs[pair];
     const Deferred p{pair, lower, gdata_.oMg[ids.first], gdata_.oMg[ids.second]};
-    // (twice the last step's closing: room for the new step to differ)
-    if (!closes_within(p, 0.5 * deferral.allowed(lower))) return false;
+    // (one the new step closes by more is computed after the solve: on TALOS's hands driven
+    // through each other 40.4 Coal distances a tick are computed so, against 45.3 when the
+    // last step had to close a pair by at most half its allowance)
+    if (!closes_within(p, deferral.allowed(lower))) return false;
     deferral.pairs.push_back(p);
     return true;
   }
@@ -3119,28 +3121,35 @@ class CollisionDamper {
 
   // After a solve: the step dq's joint motions (what the next pass expects of its step),
   // and the deferred pairs dq may close by more than their rows allow (to first order,
-  // closes_within) computed, their rows (those within range) added. Whether rows were
-  // added (the tick must be solved again).
-  bool resolve_closing(const Data &data, const double *dq) {
+  // closes_within) computed, their rows (those within range) added. Whether the tick must
+  // be solved again with them: when one does not hold at dq, or when daqp found dq
+  // (guessed false). The active-set guess's step depends on its active set alone, which
+  // rows that hold leave as it is: it is the very step a solve with them finds. daqp's
+  // path, and so its step to round-off, depends on every row.
+  bool resolve_closing(const Data &data, const double *dq, bool guessed) {
     if (!defer_) return false;
     narrow_.joint_motions(data.J, dq);
     if (deferral_.pairs.empty()) return false;
-    bool added = false;
+    bool added = false, again = false;
     auto &pairs = deferral_.pairs;
+    const size_t nv = size_t(data.J.cols());
     for (size_t i = 0; i < pairs.size();) {
       if (narrow_.closes_within(pairs[i], deferral_.allowed(pairs[i].lower))) {
         ++i;
         continue;
       }
-      added |= narrow_.resolve(pairs[i], J_, influence_, found_);
+      if (narrow_.resolve(pairs[i], J_, influence_, found_)) {
+        added = true;
+        const Eigen::Map<const Eigen::VectorXd> row(&found_.rows[found_.rows.size() - nv],
+                                                    Eigen::Index(nv)), step(dq, Eigen::Index(nv));
+        again |= !guessed || !(row.dot(step) >= lower_bound(found_.d.back()));
+      }
       pairs.erase(pairs.begin() + Eigen::Index(i));
       ++resolved;
     }
-    if (added) {
-      bounds();
-      ++solved_again;
-    }
-    return added;
+    if (added) bounds();
+    solved_again += again;
+    return again;
   }
 
   // Every deferred pair computed, its row added: the rows as a pass without deferral finds
@@ -3208,9 +3217,14 @@ class CollisionDamper {
     upper_.assign(K, NO_BOUND);  // (every row's: no upper bound)
     keys_.resize(K);
     for (size_t i = 0; i < K; ++i) {
-      lower_[i] = damper_at(found_.d[i], 0.0, dt_, gain_, aim_, hold_, safety_, influence_);
+      lower_[i] = lower_bound(found_.d[i]);
       keys_[i] = (slot_ << 32) + int64_t(found_.pair[i]);
     }
+  }
+
+  // the lower bound of the row of a pair at distance d
+  double lower_bound(double d) const {
+    return damper_at(d, 0.0, dt_, gain_, aim_, hold_, safety_, influence_);
   }
 
   double limit_found(const double *q, const double *dq) {
@@ -3260,10 +3274,10 @@ nb::object StackKernel::step_collisions(nb::handle conf, double dt, Daqp &daqp, 
   fraction_ = 1.0;
   if (rows.deferred() > 0) keep_guess();
   for (bool again = true; again;) {  // (again: rows a deferred pair needs after all)
-    const size_t K = rows.size();
+    const size_t K = rows.size(), guessed = guessed_;
     last_flag_ = solve_built(daqp, rows.rows(), rows.lower(), rows.upper(), K, K,
                              rank_tolerance, dq.data(), rows.keys());
-    again = last_flag_ > 0 && rows.resolve_closing(data, dq.data());
+    again = last_flag_ > 0 && rows.resolve_closing(data, dq.data(), guessed_ > guessed);
     if (again) put_back_guess();  // (the next solve starts as this one did)
   }
   lap(2);
