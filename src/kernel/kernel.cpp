@@ -321,9 +321,10 @@ bool bind_daqp(const std::string &path) {
 // optimum of this strictly convex QP, the one daqp returns (to its round-off). Ticks move
 // little, so the active set changes by a constraint or two: a factorisation or a few instead
 // of daqp's iterations, one per constraint it activates. With rows (row_active given), a
-// guess that fails is mended and tried again, up to MENDS times: the worst wrong-signed bound
-// or row let go; else the worst violation taken, a coordinate outside its bounds put at that
-// bound or a row that does not hold held. Without rows it is tried once: there daqp's warm
+// guess that fails is mended and tried again, up to MENDS times (MENDS_AFTER_GIVING_UP after
+// a solve that gave up): the worst wrong-signed bound or row let go; else the worst
+// violation taken, a coordinate outside its bounds put at that bound or a row that does not
+// hold held. Without rows it is tried once: there daqp's warm
 // start costs less than the factorisations mending takes (tried: mending made TALOS's
 // box-only tick 1.3x slower, and its collision tick's QP 0.6 of what it was). With nothing
 // active the guess is the unconstrained minimiser: tried on a box-only QP (one Cholesky
@@ -346,10 +347,14 @@ struct ActiveSetGuess {
     if (k > 0 && !unconstrained_too && std::all_of(held_.begin(), held_.end(), none) &&
         std::all_of(active, active + n, none))
       return false;
-    for (int attempt = 0; attempt <= (row_active != nullptr ? MENDS : 0); ++attempt) {
+    const bool mended = row_active != nullptr;
+    const int mends = !mended ? 0 : gave_up ? MENDS_AFTER_GIVING_UP : MENDS;
+    gave_up = gave_up || mended;
+    for (int attempt = 0; attempt <= mends; ++attempt) {
       const int verdict = attempt_at(Hp, g, lb, ub, n, rows, lower, upper, k, xp);
       if (verdict < 0) return false;
       if (verdict == 0) {
+        gave_up = gave_up && !mended;
         if (row_lam != nullptr) {
           std::fill(row_lam, row_lam + k, 0.0);
           for (size_t c = 0; c < rows_.size(); ++c) row_lam[rows_[c]] = -nu_[Eigen::Index(c)];
@@ -359,6 +364,8 @@ struct ActiveSetGuess {
     }
     return false;
   }
+
+  bool gave_up = false;  // whether its last solve with rows found no active set (see MENDS)
 
  private:
   // The minimiser with the bounds bound_ and the rows held_ active, into xp: 0 when it meets
@@ -472,8 +479,13 @@ struct ActiveSetGuess {
     return 0;
   }
 
-  // the guess is mended this many times at most before daqp takes the tick
-  static constexpr int MENDS = 8;
+  // the guess is mended this many times at most before daqp takes the tick, and after a
+  // tick where it gave up not at all: such ticks come in runs (a collision whose active set
+  // changes tick after tick), where a failed guess costs its 9 factorisations and daqp
+  // still takes the tick (TALOS's hands driven through each other: the guess gave up on a
+  // quarter of its ticks; tried once there, the tick's mean time 0.89 and its 90th
+  // percentile 0.74 of what they were, its median the same)
+  static constexpr int MENDS = 8, MENDS_AFTER_GIVING_UP = 0;
   // the held rows' Schur complement is refused below this conditioning (its Cholesky
   // diagonal's smallest over largest): nearly dependent rows are left to daqp
   static constexpr double ROW_CONDITION = 1e-6;
@@ -1469,11 +1481,13 @@ class StackKernel : public TaskRows {
     kept_active_ = active_;
     kept_active_rows_ = active_rows_;
     kept_guessed_ = guessed_;
+    kept_gave_up_ = set_guess_.gave_up;
   }
   void put_back_guess() {
     active_ = kept_active_;
     active_rows_ = kept_active_rows_;
     guessed_ = kept_guessed_;
+    set_guess_.gave_up = kept_gave_up_;
   }
 
  public:
@@ -1517,6 +1531,7 @@ class StackKernel : public TaskRows {
   std::vector<int> kept_active_;  // keep_guess's
   std::vector<std::pair<int64_t, int>> kept_active_rows_;
   size_t kept_guessed_ = 0;
+  bool kept_gave_up_ = false;
   std::vector<int> warm_;                              // daqp's starting senses (scratch)
   std::vector<int> held_rows_;   // the rows the last step held, this tick (scratch) ...
   std::vector<double> row_lam_;  // ... and the guess's multipliers
