@@ -324,14 +324,14 @@ bool bind_daqp(const std::string &path) {
 // guess that fails is mended and tried again, up to MENDS times (MENDS_AFTER_GIVING_UP after
 // a solve that gave up): the worst wrong-signed bound or row let go; else the worst
 // violation taken, a coordinate outside its bounds put at that bound or a row that does not
-// hold held. Without rows it is tried once: there daqp's warm
-// start costs less than the factorisations mending takes (tried: mending made TALOS's
-// box-only tick 1.3x slower, and its collision tick's QP 0.6 of what it was). With nothing
-// active the guess is the unconstrained minimiser: tried on a box-only QP (one Cholesky
-// factor, where daqp's set-up also inverts it: G1's tick 0.91 of its time, the arms' 0.94)
-// and on a reduced QP (unconstrained_too: Daqp.reduce, whose rows daqp's set-up also
-// multiplies; the hierarchy's levels 0.95), not on a QP with rows of its own (collision
-// rows: the minimiser seldom holds them all, and TALOS's collision tick took 1.26x as long).
+// hold held. Without rows it is tried once: there daqp's warm start costs less than the
+// factorisations mending takes (tried: mending made TALOS's box-only tick 1.3x slower, and
+// its collision tick's QP 0.6 of what it was). With nothing active the guess is the
+// unconstrained minimiser: tried on a box-only QP (one Cholesky factor, where daqp's set-up
+// also inverts it: G1's tick 0.91 of its time, the arms' 0.94) and on a reduced QP
+// (unconstrained_too: Daqp.reduce, whose rows daqp's set-up also multiplies; the hierarchy's
+// levels 0.95), not on a QP with rows of its own (collision rows: the minimiser seldom holds
+// them all, and TALOS's collision tick took 1.26x as long).
 // row_lam (with row_active): the rows' multipliers as daqp gives them (> 0 at the upper
 // bound, < 0 at the lower, 0 inactive), written when the guess holds.
 struct ActiveSetGuess {
@@ -347,14 +347,14 @@ struct ActiveSetGuess {
     if (k > 0 && !unconstrained_too && std::all_of(held_.begin(), held_.end(), none) &&
         std::all_of(active, active + n, none))
       return false;
-    const bool mended = row_active != nullptr;
-    const int mends = !mended ? 0 : gave_up ? MENDS_AFTER_GIVING_UP : MENDS;
-    gave_up = gave_up || mended;
+    const bool with_rows = row_active != nullptr;
+    const int mends = !with_rows ? 0 : gave_up ? MENDS_AFTER_GIVING_UP : MENDS;
+    gave_up = gave_up || with_rows;
     for (int attempt = 0; attempt <= mends; ++attempt) {
       const int verdict = attempt_at(Hp, g, lb, ub, n, rows, lower, upper, k, xp);
       if (verdict < 0) return false;
       if (verdict == 0) {
-        gave_up = gave_up && !mended;
+        gave_up = gave_up && !with_rows;
         if (row_lam != nullptr) {
           std::fill(row_lam, row_lam + k, 0.0);
           for (size_t c = 0; c < rows_.size(); ++c) row_lam[rows_[c]] = -nu_[Eigen::Index(c)];
