@@ -931,10 +931,11 @@ def test_collision_distances_and_rows_are_the_same_on_both_paths(monkeypatch, na
 
 
 def _talos_hands_through(robot, scene, ticks: int = 60, defer: bool = True,
-                         read: bool = False):
+                         read: bool = False, after_tick=None):
     """TALOS driving its hands through each other, feet held, as a robot script ticks
     (solver.step), under self-collision avoidance with this scene (None: none; defer: its
-    rows deferred; read: its rows and distances read after each tick). Per tick: (q, step
+    rows deferred; read: its rows and distances read after each tick; after_tick(solver)
+    called after each). Per tick: (q, step
     fraction[, rows' pairs, their distances]); the avoidance."""
     hands = [wbik.FrameTask(robot, f, 10.0, 0.0) for f in
              ("gripper_left_base_link", "gripper_right_base_link")]
@@ -958,9 +959,35 @@ def _talos_hands_through(robot, scene, ticks: int = 60, defer: bool = True,
             h.set_target(pin.SE3(h.target.rotation, p0 + [0.15 * s, side * 0.4 * s, 0.1 * s]))
         solver.step(conf, 0.01)
         assert solver.report.ok
+        if after_tick is not None:
+            after_tick(solver)
         rows = (avoidance.labels, scene.last.d.copy()) if read else ()
         out.append((conf.q.copy(), solver.report.step_fraction, *rows))
     return out, avoidance
+
+
+@needs_kernel
+def test_the_active_set_guess_is_not_mended_after_a_tick_where_it_gave_up(monkeypatch, robots):
+    """On TALOS's hands driven through each other the collision tick's active-set guess
+    gives up on some ticks (daqp takes them); the tick after each tries the last active set
+    alone, one attempt per solve, while other ticks mend their guess."""
+    monkeypatch.setenv("WBIK_KERNEL", "1")
+    robot = robots("talos")
+    seen = []  # per tick: (attempts so far, gave up at its end, ticks solved again so far)
+
+    def watch(solver):
+        kernel, damper = solver.stack._kernel, solver.stack._collisions._compiled
+        seen.append((kernel.guess_attempts, kernel.guess_gave_up, damper.solved_again))
+
+    _talos_hands_through(robot, wbik.CollisionScene(robot), 150, after_tick=watch)
+    after_giving_up = mended = 0
+    for (a0, gave_up, s0), (a1, _, s1) in zip(seen, seen[1:]):
+        if gave_up:
+            after_giving_up += 1
+            assert a1 - a0 <= 1 + (s1 - s0)  # (one solve, and one per solve again)
+        else:
+            mended += a1 - a0 > 2
+    assert after_giving_up >= 3 and mended >= 3, (after_giving_up, mended)
 
 
 @needs_kernel

@@ -349,12 +349,13 @@ struct ActiveSetGuess {
       return false;
     const bool with_rows = row_active != nullptr;
     const int mends = !with_rows ? 0 : gave_up ? MENDS_AFTER_GIVING_UP : MENDS;
-    gave_up = gave_up || with_rows;
+    if (with_rows) gave_up = true;  // (until an attempt holds)
     for (int attempt = 0; attempt <= mends; ++attempt) {
+      ++attempts;
       const int verdict = attempt_at(Hp, g, lb, ub, n, rows, lower, upper, k, xp);
       if (verdict < 0) return false;
       if (verdict == 0) {
-        gave_up = gave_up && !with_rows;
+        if (with_rows) gave_up = false;
         if (row_lam != nullptr) {
           std::fill(row_lam, row_lam + k, 0.0);
           for (size_t c = 0; c < rows_.size(); ++c) row_lam[rows_[c]] = -nu_[Eigen::Index(c)];
@@ -366,6 +367,7 @@ struct ActiveSetGuess {
   }
 
   bool gave_up = false;  // whether its last solve with rows found no active set (see MENDS)
+  size_t attempts = 0;   // active sets tried so far
 
  private:
   // The minimiser with the bounds bound_ and the rows held_ active, into xp: 0 when it meets
@@ -1496,6 +1498,7 @@ class StackKernel : public TaskRows {
   int last_flag_ = 0;   // daqp's exitflag of the last step (stack_step)
   double fraction_ = 1.0;  // step_collisions' step fraction
   std::array<double, 5> seconds_{};
+  const ActiveSetGuess &set_guess() const { return set_guess_; }
  private:
 
   struct BoundContact {
@@ -3464,6 +3467,8 @@ NB_MODULE(_kernel, m) {
       .def_ro("last_flag", &StackKernel::last_flag_)
       .def_rw("guess_active_bounds", &StackKernel::guess_)
       .def_ro("guessed", &StackKernel::guessed_)
+      .def_prop_ro("guess_attempts", [](const StackKernel &k) { return k.set_guess().attempts; })
+      .def_prop_ro("guess_gave_up", [](const StackKernel &k) { return k.set_guess().gave_up; })
       .def("solve_rows", &StackKernel::solve_rows, nb::arg("conf"), nb::arg("dt"),
            nb::arg("daqp"), nb::arg("dq"), nb::arg("rows"), nb::arg("lower"), nb::arg("upper"),
            nb::arg("mi"), nb::arg("rank_tolerance"), nb::arg("keys") = nb::none())
