@@ -174,6 +174,11 @@ def line(label: str, f: dict) -> str:
 
 
 # ---- --collisions: collision avoidance per tick (scenarios in collision_scenarios.py) -------
+# A tick whose step the collision check shortened below this fraction barely moves the robot:
+# counted apart, since a run of them is a robot held still, not the motion the scenario asks for
+STALLED_FRACTION = 0.01
+
+
 class WbikCollisionTick:
     """A collision scenario in wbik; collisions=False: the same stack without the rows."""
 
@@ -217,7 +222,7 @@ class WbikCollisionTick:
         if collisions:
             constraints.append(wbik.CollisionAvoidance(self.scene, cs.COLLISION_GAIN))
         self.solver = wbik.WeightedSolver(wbik.Stack(robot.nv, tasks, constraints), backend)
-        self.relaxed_ticks = self.shortened_ticks = 0
+        self.relaxed_ticks = self.shortened_ticks = self.stalled_ticks = 0
         self.reset()
 
     @property
@@ -241,7 +246,9 @@ class WbikCollisionTick:
         self.solver.step(self.conf, self.dt)  # solve, then integrate
         report = self.solver.report
         self.relaxed_ticks += bool(report.relaxed)
-        self.shortened_ticks += getattr(report, "step_fraction", 1.0) < 1.0
+        fraction = getattr(report, "step_fraction", 1.0)
+        self.shortened_ticks += fraction < 1.0
+        self.stalled_ticks += fraction < STALLED_FRACTION
 
     def error(self) -> float:
         """The mean position error (m) of the hands after the last tick."""
@@ -479,7 +486,8 @@ def run_collisions(args) -> None:
             print(f"  {key:<18} {1e6 * np.median(t):10.1f} {1e6 * np.percentile(t, 99):9.1f} "
                   f"{1e3 * np.mean(np.concatenate(errs[key])):9.2f} {1e3 * d:9.2f}  {pair}")
         for key, b in benches.items():
-            extra = (f"relaxed ticks {b.relaxed_ticks}, shortened steps {b.shortened_ticks}"
+            extra = (f"relaxed ticks {b.relaxed_ticks}, shortened steps {b.shortened_ticks} "
+                     f"(to under {STALLED_FRACTION:.0%} of the step: {b.stalled_ticks})"
                      if isinstance(b, WbikCollisionTick) else f"failed solves {b.failures}")
             print(f"  {key:<18} ({extra}, over all rounds incl. warm-up)")
 
