@@ -222,6 +222,43 @@ def test_a_start_inside_the_safety_distance_recovers_with_the_relaxation_reporte
     assert d[-1] >= setup.scene.safety_distance - TOLERANCE  # and out
 
 
+def legs_inside(cfg):
+    """TALOS's thighs start 11.85 mm apart at half sitting: inside a 14 mm safety distance
+    (the pair is watched although it starts there, since it is included by name)."""
+    cfg.collisions.safety_distance = 0.014
+    cfg.collisions.include = [["leg_left_3_link", "leg_right_3_link"]]
+    cfg.duration = 0.5
+
+
+@pytest.mark.parametrize("solver", ["weighted", "hierarchical"])
+def test_a_humanoid_start_inside_the_safety_distance_recovers_on_daqp(tmp_path, solver):
+    """Elastic mode on TALOS, whose feet weigh 1e5: daqp failed on its one weighted QP
+    (every tick a solver failure); it now solves the least violation, then the tasks."""
+    def edit(cfg):
+        legs_inside(cfg)
+        if solver == "hierarchical":
+            hierarchy(cfg)
+    setup, record, t, qs = run_config("talos_self_collision.yaml", tmp_path, edit)
+    assert setup.solver.backend.name == "daqp"
+    s = record.summary()
+    assert s["solver_failures"] == 0
+    assert s["ticks_relaxed"] > 0 and s["collision"]["ticks_relaxed"] == s["ticks_relaxed"]
+    pair = "leg_left_3_link_0/leg_right_3_link_0"
+    d = self_distances(setup.robot, qs, [pair])[:, 0]
+    assert d[0] < setup.scene.safety_distance - TOLERANCE  # starts inside
+    assert np.all(np.diff(d) > -1e-6)  # never deeper
+    # it opens (by 0.23 mm here, the feet given up for it: least violation first), then is
+    # held still by the one-row limitation (docs/config.md)
+    assert d[-1] > d[0] + 1e-4
+    assert max(setup.robot.limit_violation(q) for q in qs) < 1e-8
+    if solver == "weighted":  # the twin without avoidance: the thighs stay where they are
+        def no_collisions(cfg):
+            legs_inside(cfg)
+            cfg.collisions = None
+        _, _, _, free = run_config("talos_self_collision.yaml", tmp_path, no_collisions)
+        assert self_distances(setup.robot, free[-1:], [pair])[0, 0] < d[0] + 1e-4
+
+
 # ---- converged IK ----------------------------------------------------------------------
 def test_ik_rejects_solutions_in_collision(robots):
     robot = robots("panda")

@@ -460,7 +460,9 @@ def test_a_weighted_tick_is_one_kernel_call_where_the_stack_allows_it(monkeypatc
             relaxed += bool(one.report.relaxed)
             # (the same optimum: the kernel starts daqp from the last tick's active rows)
             assert one.report.ok and np.max(np.abs(dq - apart.solve(conf, 0.01))) <= 1e-12
-            assert one.report.relaxed == apart.report.relaxed
+            assert one.report.relaxed.keys() == apart.report.relaxed.keys()
+            assert all(abs(v - apart.report.relaxed[k]) <= 1e-12
+                       for k, v in one.report.relaxed.items())
             assert np.all(dq >= lb) and np.all(dq <= ub) and np.any(dq == ub) | np.any(dq == lb)
         assert constraints is limits or rows > 0 and relaxed > 0
     look = wbik.LookAtTask(robot, "panda_hand", axis=(0, 0, 1))

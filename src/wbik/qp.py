@@ -14,7 +14,7 @@ class ConstraintRows:
     """The general constraint rows of one tick: ``l <= C dq <= u`` and ``E dq = f``.
 
     Row counts may change from tick to tick (a collision pair comes within range). Rows whose
-    ``relax_*`` flag is set may be relaxed by a heavily penalised slack when they cannot all hold
+    ``relax_*`` flag is set may be relaxed, by the least violation, when they cannot all hold
     (see ``solvers.elastic``). ``sources`` are the constraints that gave the rows, in order:
     their ``labels`` (``constraint/what``) name each row for reports. ``stacked``, when set,
     is the same rows as one block for back ends that take them so: ``([C; E], [l; f],

@@ -1,12 +1,18 @@
 """Solving under the general constraint rows without ever failing for want of feasibility.
 
 First the QP as stated. Only when it fails (the rows cannot all hold: a start inside a
-collision's safety distance, a row fighting a velocity limit) is it solved in elastic mode:
-every relaxable row gets a slack s, ``l <= C dq + s <= u``, penalised by
-``RELAXATION_WEIGHT * (1 + max diag H) * ||s||^2``, far above every task, so the step violates
-the rows as little as the box allows and the tasks share only what is left. The box itself is
-never relaxed, nor are rows marked hard (nor the equalities a hierarchy adds).
+collision's safety distance, a row fighting a velocity limit) is it solved in elastic mode,
+lexicographically, in two QPs. The first finds the least violation: every relaxable row gets
+a slack, ``l <= C dq + |C_i| s <= u``, and ``||s||^2`` is minimised under the box (with a
+tiny ``||dq||^2`` that keeps the QP strictly convex), each row's slack measured along its own
+gradient, so that a row that barely moves with dq is as well conditioned as any other. The
+second solves the tasks under the rows widened by exactly that violation. So the step
+violates the rows as little as the box allows, and the tasks share only what is left. The
+box itself is never relaxed, nor are rows marked hard (nor the equalities a hierarchy adds).
 A feasible tick therefore costs no more than before and gets the exact constrained step.
+(One weighted QP, slack penalised far above the tasks, would do the same in exact
+arithmetic; but on a humanoid whose feet weigh 1e5 that weight is ~1e11 times H's smallest
+diagonal, and daqp then failed on it.)
 """
 
 from __future__ import annotations
@@ -17,7 +23,7 @@ import numpy as np
 
 from ..qp import INF, ConstraintRows
 
-RELAXATION_WEIGHT = 1e6
+LEAST_VIOLATION_DAMPING = 1e-6  # the first QP's weight on ||dq||^2 against ||s||^2
 RELAXED_TOLERANCE = 1e-9  # a row violated by more than this (its units per tick) is reported
 
 
@@ -74,29 +80,55 @@ def stacked_rows(rows: ConstraintRows, E, f):
 
 
 def _elastic(backend, H, g, lb, ub, rows, E, f, soft_i, soft_e):
-    n, k = len(g), len(soft_i) + len(soft_e)
-    Hx = np.zeros((n + k, n + k))
-    Hx[:n, :n] = H
-    Hx[range(n, n + k), range(n, n + k)] = RELAXATION_WEIGHT * (1.0 + np.max(np.diag(H)))
-    gx = np.concatenate([g, np.zeros(k)])
+    slack = _least_violation(backend, lb, ub, rows, E, f, soft_i, soft_e)
+    if slack is None:
+        return None, {}
+    x_least, s_i, s_e = slack
+    # the violated rows widened by their violation, with room for the solver's tolerance
+    s_i, s_e = (np.where(np.abs(s) > RELAXED_TOLERANCE, s, 0.0) for s in (s_i, s_e))
+    room = RELAXED_TOLERANCE
+    l, u = rows.l.copy(), rows.u.copy()
+    l[soft_i] -= np.where(s_i > 0.0, s_i + room, 0.0)
+    u[soft_i] += np.where(s_i < 0.0, room - s_i, 0.0)
+    fw = rows.f.copy()
+    fw[soft_e] -= s_e
+    widened = ConstraintRows(rows.C, l, u, rows.E, fw, rows.relax_inequality,
+                             rows.relax_equality, rows.sources)
+    x = solved(backend.solve, H, g, lb, ub, *stacked_rows(widened, E, f))
+    if x is None:  # (numerically at the edge of the widened rows: the least violation's dq)
+        x = x_least
+    dq = np.minimum(np.maximum(x, lb), ub)
+    return dq, violations(rows, dq)
+
+
+def _least_violation(backend, lb, ub, rows, E, f, soft_i, soft_e):
+    """The first QP of elastic mode: (its dq, the relaxable inequalities' slacks, the
+    relaxable equalities' slacks), each slack in its row's own units (the row holds at
+    ``C dq + s``), or None when even it fails (the box and the hard rows conflict)."""
+    n, ki, ke = len(lb), len(soft_i), len(soft_e)
+    k = ki + ke
+    norms = np.concatenate([np.linalg.norm(rows.C[soft_i], axis=1),
+                            np.linalg.norm(rows.E[soft_e], axis=1)])
+    # (a row that dq cannot move at all keeps its own units)
+    scale = np.where(norms > 0.0, norms, 1.0)
+    Hx = np.diag(np.concatenate([np.full(n, LEAST_VIOLATION_DAMPING), np.ones(k)]))
     lbx = np.concatenate([lb, np.full(k, -INF)])
     ubx = np.concatenate([ub, np.full(k, INF)])
     Ci = np.hstack([rows.C, np.zeros((len(rows.C), k))])
-    Ci[soft_i, n + np.arange(len(soft_i))] = 1.0
+    Ci[soft_i, n + np.arange(ki)] = scale[:ki]
     Ee = np.hstack([rows.E, np.zeros((len(rows.E), k))])
-    Ee[soft_e, n + len(soft_i) + np.arange(len(soft_e))] = 1.0
+    Ee[soft_e, n + ki + np.arange(ke)] = scale[ki:]
+    fe = rows.f
     if E is not None and len(E):
         Ee = np.vstack([Ee, np.hstack([E, np.zeros((len(E), k))])])
         fe = np.concatenate([rows.f, f])
-    else:
-        fe = rows.f
-    x = solved(backend.solve, Hx, gx, lbx, ubx, Ci if len(Ci) else None,
-              rows.l if len(Ci) else None, rows.u if len(Ci) else None,
-              Ee if len(Ee) else None, fe if len(Ee) else None)
+    x = solved(backend.solve, Hx, np.zeros(n + k), lbx, ubx, Ci if len(Ci) else None,
+               rows.l if len(Ci) else None, rows.u if len(Ci) else None,
+               Ee if len(Ee) else None, fe if len(Ee) else None)
     if x is None:
-        return None, {}
-    dq = x[:n].copy()
-    return dq, violations(rows, np.minimum(np.maximum(dq, lb), ub))
+        return None
+    s = x[n:] * scale
+    return np.minimum(np.maximum(x[:n], lb), ub), s[:ki], s[ki:]
 
 
 def violations(rows: ConstraintRows, dq: np.ndarray) -> dict[str, float]:
