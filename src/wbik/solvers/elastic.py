@@ -80,31 +80,20 @@ def stacked_rows(rows: ConstraintRows, E, f):
 
 
 def _elastic(backend, H, g, lb, ub, rows, E, f, soft_i, soft_e):
-    slack = _least_violation(backend, lb, ub, rows, E, f, soft_i, soft_e)
-    if slack is None:
+    least = _least_violation(backend, lb, ub, rows, E, f, soft_i, soft_e)
+    if least is None:
         return None, {}
-    x_least, s_i, s_e = slack
-    # the violated rows widened by their violation, with room for the solver's tolerance
-    s_i, s_e = (np.where(np.abs(s) > RELAXED_TOLERANCE, s, 0.0) for s in (s_i, s_e))
-    room = RELAXED_TOLERANCE
-    l, u = rows.l.copy(), rows.u.copy()
-    l[soft_i] -= np.where(s_i > 0.0, s_i + room, 0.0)
-    u[soft_i] += np.where(s_i < 0.0, room - s_i, 0.0)
-    fw = rows.f.copy()
-    fw[soft_e] -= s_e
-    widened = ConstraintRows(rows.C, l, u, rows.E, fw, rows.relax_inequality,
-                             rows.relax_equality, rows.sources)
-    x = solved(backend.solve, H, g, lb, ub, *stacked_rows(widened, E, f))
-    if x is None:  # (numerically at the edge of the widened rows: the least violation's dq)
-        x = x_least
+    # the tasks under the rows widened to what the least violation's step reaches
+    x = solved(backend.solve, H, g, lb, ub, *stacked_rows(relax_to(rows, least), E, f))
+    if x is None:  # (numerically at the edge of the widened rows)
+        x = least
     dq = np.minimum(np.maximum(x, lb), ub)
     return dq, violations(rows, dq)
 
 
 def _least_violation(backend, lb, ub, rows, E, f, soft_i, soft_e):
-    """The first QP of elastic mode: (its dq, the relaxable inequalities' slacks, the
-    relaxable equalities' slacks), each slack in its row's own units (the row holds at
-    ``C dq + s``), or None when even it fails (the box and the hard rows conflict)."""
+    """The first QP of elastic mode: its step dq (clipped into the box), or None when even
+    it fails (the box and the hard rows conflict)."""
     n, ki, ke = len(lb), len(soft_i), len(soft_e)
     k = ki + ke
     norms = np.concatenate([np.linalg.norm(rows.C[soft_i], axis=1),
@@ -125,10 +114,7 @@ def _least_violation(backend, lb, ub, rows, E, f, soft_i, soft_e):
     x = solved(backend.solve, Hx, np.zeros(n + k), lbx, ubx, Ci if len(Ci) else None,
                rows.l if len(Ci) else None, rows.u if len(Ci) else None,
                Ee if len(Ee) else None, fe if len(Ee) else None)
-    if x is None:
-        return None
-    s = x[n:] * scale
-    return np.minimum(np.maximum(x[:n], lb), ub), s[:ki], s[ki:]
+    return None if x is None else np.minimum(np.maximum(x[:n], lb), ub)
 
 
 def violations(rows: ConstraintRows, dq: np.ndarray) -> dict[str, float]:
