@@ -179,6 +179,41 @@ def test_talos_hands_never_cross_any_enabled_pair(tmp_path, solver):
         assert self_distances(robot, free[::10], scene.pair_names).min() < 0
 
 
+def full_speed(cfg):
+    """The config at 100 Hz with full velocity limits, the hands four times as eager: the
+    right forearm comes to rest on the torso (base_link_0/arm_right_5_link_0)."""
+    cfg.dt, cfg.duration = 0.01, 3.5
+    cfg.constraints.velocity_limits.scale = 1.0
+    for task in cfg.tasks:
+        if task.name in ("left_hand", "right_hand"):
+            task.gain = 1.0
+
+
+def test_a_forearm_resting_on_the_torso_does_not_hold_the_robot_still(tmp_path):
+    """A pair at rest against a contact is pushed back out to the rows' aim. Rows that only
+    held it where it was, 0.2 mm inside d_s at the step check's floor, stalled this run (on
+    the Python path: 104 of 350 steps cut to under 1 %, the right hand 54.7 mm short), since
+    the step closes such a pair to second order and the check then refuses every fraction."""
+    setup, record, t, qs = run_config("talos_self_collision.yaml", tmp_path, full_speed)
+    robot, scene = setup.robot, setup.scene
+    fractions = np.array(record.collision.step_fractions)
+    assert fractions.min() >= 0.01 and np.sum(fractions < 1) <= 10
+    d = self_distances(robot, qs, scene.pair_names)
+    assert d.min() >= scene.safety_distance - TOLERANCE, scene.pair_names[d.min(0).argmin()]
+    assert max(robot.limit_violation(q) for q in qs) < 1e-8
+    assert record.summary()["solver_failures"] == 0
+    # each hand as near its final target as the other hand and the torso let it (the
+    # targets go through them): computed from the written trajectory
+    data = robot.model.createData()
+    for hand, offset in (("gripper_left_base_link", [-0.05, -0.6, 0.05]),
+                         ("gripper_right_base_link", [-0.05, 0.6, 0.0])):
+        f = robot.model.getFrameId(hand)
+        pin.framesForwardKinematics(robot.model, data, qs[0])
+        target = data.oMf[f].translation + offset
+        pin.framesForwardKinematics(robot.model, data, qs[-1])
+        assert np.linalg.norm(data.oMf[f].translation - target) < 0.045, hand
+
+
 # ---- a moving ball, and a start inside the safety distance ---------------------------------
 def ball_centre(t):
     """The ball of panda_moving_obstacle.yaml: waits 0.5 s, then crosses at constant speed."""

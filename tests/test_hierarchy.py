@@ -208,8 +208,8 @@ def test_recorded_conditioning_matches_the_singular_values(robots):
 def _talos_hands_through_each_other(widen: bool, monkeypatch):
     """TALOS's hands driven through each other (feet and CoM at level 0, hands at 1,
     posture at 2) under self-collision avoidance, 150 ticks: (ticks the kernel's levels
-    failed, stated level QPs that failed (elastic mode), worst distance of a level's step
-    outside a row of the level below, the solver)."""
+    failed, stated level QPs that failed (then solved on the firm rows or in elastic mode),
+    worst distance of a level's step outside a row of the level below, the solver)."""
     import pinocchio as pin
 
     import wbik.solvers.elastic as elastic
@@ -228,7 +228,7 @@ def _talos_hands_through_each_other(widen: bool, monkeypatch):
                                          wbik.VelocityLimit(robot),
                                          wbik.CollisionAvoidance(scene)])
     solver = wbik.HierarchicalSolver(stack)
-    failed, outside, elastic_calls = [], [0.0], []
+    failed, outside, unstated = [], [0.0], []
     compiled, level = solver._solve_compiled, solver._solve_level
 
     def kernel_levels(conf, dt, rows):
@@ -246,9 +246,8 @@ def _talos_hands_through_each_other(widen: bool, monkeypatch):
 
     monkeypatch.setattr(solver, "_solve_compiled", kernel_levels)
     monkeypatch.setattr(solver, "_solve_level", python_level)
-    original = elastic._elastic
-    monkeypatch.setattr(elastic, "_elastic",
-                        lambda *a: elastic_calls.append(1) or original(*a))
+    original = elastic.firm_rows  # (asked for only when the stated QP failed)
+    monkeypatch.setattr(elastic, "firm_rows", lambda *a: unstated.append(1) or original(*a))
     conf = wbik.Configuration(robot)
     for t in tasks:
         t.set_target_from_configuration(conf)
@@ -260,7 +259,7 @@ def _talos_hands_through_each_other(widen: bool, monkeypatch):
             h.set_target(pin.SE3(h.target.rotation, p0 + s * np.array([-0.05, 0.6 * side, 0])))
         solver.step(conf, 0.01)
         assert solver.report.ok
-    return sum(failed), len(elastic_calls), max(outside), solver
+    return sum(failed), len(unstated), max(outside), solver
 
 
 @pytest.mark.parametrize("compiled", [True, False])
@@ -272,11 +271,11 @@ def test_a_lower_level_keeps_the_step_of_the_level_above_feasible(monkeypatch, c
     if compiled and wbik.kernel._KERNEL is None:
         pytest.skip(f"kernel {wbik.kernel._MISSING}")
     monkeypatch.setenv("WBIK_KERNEL", "1" if compiled else "0")
-    failed, elastic_calls, outside, solver = _talos_hands_through_each_other(True, monkeypatch)
+    failed, unstated, outside, solver = _talos_hands_through_each_other(True, monkeypatch)
     assert (solver._compiled is not None) == compiled
     assert outside > 0.0  # (the premise: steps do end outside)
-    assert failed == 0 and elastic_calls == 0
+    assert failed == 0 and unstated == 0
     if not compiled:
         assert all(status == "solved" for status, _, _ in solver._trace)
-        _, elastic_calls, _, _ = _talos_hands_through_each_other(False, monkeypatch)
-        assert elastic_calls > 0
+        _, unstated, _, _ = _talos_hands_through_each_other(False, monkeypatch)
+        assert unstated > 0

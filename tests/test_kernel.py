@@ -810,13 +810,14 @@ def test_deferred_collision_rows_change_no_step_and_no_report(monkeypatch, robot
     enabled pair recomputed with plain Pinocchio stays at least d_s - 1 mm apart, and the
     twin run without avoidance crosses."""
     monkeypatch.setenv("WBIK_KERNEL", "1")
-    robot, TICKS = robots("talos"), 150
+    robot, TICKS, DT = robots("talos"), 150, 0.03  # (33 Hz: steps the step check shortens)
     # (a scene each: a pair's GJK warm start is the one its first distance in range ended with)
     every, _ = _talos_hands_through(robot, wbik.CollisionScene(robot), TICKS, defer=False,
-                                    read=True)
+                                    dt=DT, read=True)
     deferred, avoidance = _talos_hands_through(robot, wbik.CollisionScene(robot), TICKS,
-                                               read=True)
-    unread, unread_avoidance = _talos_hands_through(robot, wbik.CollisionScene(robot), TICKS)
+                                               dt=DT, read=True)
+    unread, unread_avoidance = _talos_hands_through(robot, wbik.CollisionScene(robot), TICKS,
+                                                    dt=DT)
     scene = avoidance.scene
     for a, b, c in zip(every, deferred, unread, strict=True):
         assert np.array_equal(a[0], b[0]) and np.array_equal(a[0], c[0])
@@ -829,7 +830,7 @@ def test_deferred_collision_rows_change_no_step_and_no_report(monkeypatch, robot
     qs = np.array([a[0] for a in deferred])
     d = self_distances(robot, qs[::3], scene.pair_names)
     assert d.min() >= scene.safety_distance - 1e-3, scene.pair_names[d.min(0).argmin()]
-    free, _ = _talos_hands_through(robot, None, TICKS)
+    free, _ = _talos_hands_through(robot, None, TICKS, dt=DT)
     assert self_distances(robot, [a[0] for a in free[::10]], scene.pair_names).min() < 0
 
 
@@ -933,12 +934,12 @@ def test_collision_distances_and_rows_are_the_same_on_both_paths(monkeypatch, na
 
 
 def _talos_hands_through(robot, scene, ticks: int = 60, defer: bool = True,
-                         read: bool = False, after_tick=None):
+                         dt: float = 0.01, read: bool = False, after_tick=None):
     """TALOS driving its hands through each other, feet held, as a robot script ticks
-    (solver.step), under self-collision avoidance with this scene (None: none; defer: its
-    rows deferred; read: its rows and distances read after each tick; after_tick(solver)
-    called after each). Per tick: (q, step
-    fraction[, rows' pairs, their distances]); the avoidance."""
+    (solver.step, ticks of dt s), under self-collision avoidance with this scene (None:
+    none; defer: its rows deferred; read: its rows and distances read after each tick;
+    after_tick(solver) called after each). Per tick: (q, step fraction[, rows' pairs, their
+    distances]); the avoidance."""
     hands = [wbik.FrameTask(robot, f, 10.0, 0.0) for f in
              ("gripper_left_base_link", "gripper_right_base_link")]
     feet = [wbik.FrameTask(robot, f, 100.0, 100.0) for f in ("left_sole_link", "right_sole_link")]
@@ -959,7 +960,7 @@ def _talos_hands_through(robot, scene, ticks: int = 60, defer: bool = True,
         s = min(1.0, k / 40)
         for h, p0, side in zip(hands, starts, (-1.0, 1.0)):
             h.set_target(pin.SE3(h.target.rotation, p0 + [0.15 * s, side * 0.4 * s, 0.1 * s]))
-        solver.step(conf, 0.01)
+        solver.step(conf, dt)
         assert solver.report.ok
         if after_tick is not None:
             after_tick(solver)
@@ -1067,24 +1068,26 @@ def test_a_forked_process_runs_the_coal_queries_alone(monkeypatch, robots):
 @needs_kernel
 def test_the_collision_rows_bounds_are_the_same_on_both_paths():
     """The damper's lower bounds: the kernel's equal the Python formula's bit for bit, over
-    distances above the aim, between it and d_s less the step check's tolerance (hold), and
-    deeper, with obstacles closing and opening pairs; and they mean what the damper says."""
+    distances above the aim, between it and d_s and deeper, with obstacles closing and
+    opening pairs; and they mean what the damper says."""
     from wbik.constraints.collision import damper_lower
 
     rng = np.random.default_rng(5)
     d = np.concatenate([rng.uniform(-0.03, 0.06, 400), [0.012, 0.0098, 0.01, -0.0]])
     approach = rng.uniform(-0.5, 0.5, len(d))
-    args = (0.01, 1.3, 0.012, 0.0098, 0.01, 0.05)  # dt, gain, aim, hold, d_s, d_i
+    aim = np.full(len(d), 0.012)
+    aim[::3] = 0.011  # (a pair that starts nearer: its own aim)
+    args = (0.01, 1.3, aim, 0.05)  # dt, gain, aims, d_i
     ours = kernel.compiled.damper_lower(d, approach, *args)
     assert np.array_equal(ours, damper_lower(d, approach, *args))
-    dt, gain, aim, hold, ds, di = args
+    dt, gain, aim, di = args
     still = dt * approach
     assert np.all(ours[d > aim] < still[d > aim])  # may close, down to the aim
-    between = (d >= hold) & (d < aim)
-    assert np.any(between) and np.array_equal(ours[between], still[between])
-    deep = d < hold
-    assert np.all(ours[deep] > still[deep])  # must open
-    assert np.isclose(damper_lower(np.array([di]), np.zeros(1), *args)[0], -dt * gain)
+    assert np.array_equal(ours[d == aim], still[d == aim])
+    below = d < aim
+    assert np.any(below & (d > 0.01)) and np.all(ours[below] > still[below])  # must open
+    assert np.isclose(damper_lower(np.array([di]), np.zeros(1), dt, gain, np.array([0.012]),
+                                   di)[0], -dt * gain)
 
 
 @needs_kernel

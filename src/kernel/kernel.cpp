@@ -2674,6 +2674,7 @@ class CollisionNarrow {
     return lower;
   }
 
+  size_t pair_count() const { return joint_a_.size(); }
   size_t skipped() const { return skipped_; }
   size_t reused() const { return reused_.load(); }
   size_t threads() const { return pool_.threads(); }
@@ -3082,23 +3083,22 @@ class CollisionNarrow {
 
 // CollisionAvoidance.rows' lower bound (wbik/constraints/collision.py, damper_lower, gives
 // the formula) of a pair at distance d closing by itself at `approach`:
-// dt (approach - gain gap / (influence - aim)), the gap d - aim above the aim, 0 down to
-// `hold`, d - safety below.
+// dt (approach - gain (d - aim) / (influence - aim)), aim the pair's.
 inline double damper_at(double d, double approach, double dt, double gain, double aim,
-                        double hold, double safety, double influence) {
-  const double gap = d >= aim ? d - aim : d >= hold ? 0.0 : d - safety;
-  return dt * (approach - gain * gap / (influence - aim));
+                        double influence) {
+  return dt * (approach - gain * (d - aim) / (influence - aim));
 }
 
-// damper_at over arrays, a new array
-nb::object damper_lower(Values d, Values approach, double dt, double gain, double aim,
-                        double hold, double safety, double influence) {
+// damper_at over arrays (an aim per pair), a new array
+nb::object damper_lower(Values d, Values approach, double dt, double gain, Values aim,
+                        double influence) {
   const size_t n = d.size();
-  if (approach.size() != n) throw nb::value_error("damper_lower: arrays of inconsistent sizes");
+  if (approach.size() != n || aim.size() != n)
+    throw nb::value_error("damper_lower: arrays of inconsistent sizes");
   double *out;
   nb::object result = new_vector(n, out);
   for (size_t i = 0; i < n; ++i)
-    out[i] = damper_at(d.data()[i], approach.data()[i], dt, gain, aim, hold, safety, influence);
+    out[i] = damper_at(d.data()[i], approach.data()[i], dt, gain, aim.data()[i], influence);
   return result;
 }
 
@@ -3109,12 +3109,16 @@ nb::object damper_lower(Values d, Values approach, double dt, double gain, doubl
 // ConstraintRows.keys); then limit_step's rule on the step, with the near band and floor.
 class CollisionDamper {
  public:
-  CollisionDamper(nb::object narrow, int64_t slot, double gain, double aim, double hold,
-                  double safety, double influence, double near, double floor)
+  // aim: the rows' (the largest pair's aim); aims: each pair's (CollisionAvoidance.aims)
+  CollisionDamper(nb::object narrow, int64_t slot, double gain, double aim,
+                  std::vector<double> aims, double influence, double near, double floor)
       : narrow_obj_(narrow), narrow_(nb::cast<CollisionNarrow &>(narrow)), slot_(slot),
-        gain_(gain), aim_(aim), hold_(hold), safety_(safety), influence_(influence),
-        near_(near), floor_(floor) {
-    if (slot < 0 || !(influence > aim)) throw nb::value_error("CollisionDamper: bad parameters");
+        gain_(gain), aim_(aim), influence_(influence), near_(near), floor_(floor),
+        aims_(std::move(aims)) {
+    if (slot < 0 || !(influence > aim) || aims_.size() != narrow_.pair_count())
+      throw nb::value_error("CollisionDamper: bad parameters");
+    for (const double a : aims_)
+      if (!(a <= aim)) throw nb::value_error("CollisionDamper: a pair's aim above the rows'");
   }
 
   // This tick's rows at `data`'s kinematics: from a new narrow pass (fresh), or from the
@@ -3160,7 +3164,8 @@ class CollisionDamper {
         added = true;
         const Eigen::Map<const Eigen::VectorXd> row(&found_.rows[found_.rows.size() - nv],
                                                     Eigen::Index(nv)), step(dq, Eigen::Index(nv));
-        again |= !guessed || !(row.dot(step) >= lower_bound(found_.d.back()));
+        again |= !guessed ||
+                 !(row.dot(step) >= lower_bound(found_.d.back(), found_.pair.back()));
       }
       pairs.erase(pairs.begin() + Eigen::Index(i));
       ++resolved;
@@ -3235,14 +3240,14 @@ class CollisionDamper {
     upper_.assign(K, NO_BOUND);  // (every row's: no upper bound)
     keys_.resize(K);
     for (size_t i = 0; i < K; ++i) {
-      lower_[i] = lower_bound(found_.d[i]);
+      lower_[i] = lower_bound(found_.d[i], found_.pair[i]);
       keys_[i] = (slot_ << 32) + int64_t(found_.pair[i]);
     }
   }
 
-  // the lower bound of the row of a pair at distance d
-  double lower_bound(double d) const {
-    return damper_at(d, 0.0, dt_, gain_, aim_, hold_, safety_, influence_);
+  // the lower bound of the row of `pair` at distance d
+  double lower_bound(double d, Eigen::Index pair) const {
+    return damper_at(d, 0.0, dt_, gain_, aims_[size_t(pair)], influence_);
   }
 
   double limit_found(const double *q, const double *dq) {
@@ -3253,7 +3258,8 @@ class CollisionDamper {
   nb::object narrow_obj_;  // kept alive
   CollisionNarrow &narrow_;
   int64_t slot_;
-  double gain_, aim_, hold_, safety_, influence_, near_, floor_;
+  double gain_, aim_, influence_, near_, floor_;
+  std::vector<double> aims_;  // per pair of the scene
   double dt_ = 0;
   CollisionNarrow::Found found_;
   std::vector<double> lower_, upper_;
@@ -3355,8 +3361,7 @@ NB_MODULE(_kernel, m) {
         nb::arg("largest"));
   m.def("clip", &clip, nb::arg("x"), nb::arg("lb"), nb::arg("ub"), nb::arg("out"));
   m.def("damper_lower", &damper_lower, nb::arg("d"), nb::arg("approach"), nb::arg("dt"),
-        nb::arg("gain"), nb::arg("aim"), nb::arg("hold"), nb::arg("safety"),
-        nb::arg("influence"));
+        nb::arg("gain"), nb::arg("aim"), nb::arg("influence"));
   nb::class_<CollisionNarrow>(m, "CollisionNarrow")
       .def(nb::init<nb::object, nb::object, nb::object, std::vector<Eigen::Index>,
                     std::vector<Eigen::Index>, nb::object, std::vector<Eigen::Index>, bool,
@@ -3387,10 +3392,10 @@ NB_MODULE(_kernel, m) {
       .def_prop_ro("threads", &CollisionNarrow::threads)
       .def_prop_ro("worker_queries", &CollisionNarrow::worker_queries);
   nb::class_<CollisionDamper>(m, "CollisionDamper")
-      .def(nb::init<nb::object, int64_t, double, double, double, double, double, double,
+      .def(nb::init<nb::object, int64_t, double, double, std::vector<double>, double, double,
                     double>(),
-           nb::arg("narrow"), nb::arg("slot"), nb::arg("gain"), nb::arg("aim"), nb::arg("hold"),
-           nb::arg("safety"), nb::arg("influence"), nb::arg("near"), nb::arg("floor"))
+           nb::arg("narrow"), nb::arg("slot"), nb::arg("gain"), nb::arg("aim"), nb::arg("aims"),
+           nb::arg("influence"), nb::arg("near"), nb::arg("floor"))
       .def("found", &CollisionDamper::found)
       .def("lower", &CollisionDamper::lower_array)
       .def_prop_ro("checked", &CollisionDamper::checked)

@@ -133,10 +133,12 @@ class CollisionScene:
         self.robot_geometries = len(geometry.geometryObjects)
         pairs: list[tuple[int, int]] = []
         self.disabled: dict[tuple[int, int], str] = {}
+        at_default: list[float] = []
         if self_collision:
             selection = select_pairs(robot, geometry, safety_distance=safety_distance,
                                      include=include, exclude=exclude)
             pairs += list(selection.enabled)
+            at_default = [selection.distances[p] for p in pairs]
             self.disabled = dict(selection.disabled)
         elif include or exclude:
             raise WbikError("include/exclude filter self-collision pairs: set self: true")
@@ -166,6 +168,8 @@ class CollisionScene:
         for a, b in pairs:
             geometry.addCollisionPair(pin.CollisionPair(a, b))
         self.geometry, self.pairs = geometry, pairs
+        # each pair's distance (m) at the robot's default posture (inf for an obstacle's)
+        self.default_distances = np.array(at_default + [np.inf] * (len(pairs) - len(at_default)))
         self.names = [g.name for g in geometry.geometryObjects]
         self.pair_names = [f"{self.names[a]}/{self.names[b]}" for a, b in pairs]
         self.geometry_data = pin.GeometryData(geometry)

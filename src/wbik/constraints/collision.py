@@ -5,22 +5,31 @@ For each pair within the influence distance d_i (signed distance d, safety dista
     d_dot >= -gain * (d - d_s) / (d_i - d_s)          (gain in m/s)
 
 so a pair at d_i may close at ``gain`` m/s, ever slower as it nears d_s, and never crosses
-it (a pair already inside d_s must move out at the same rate). On the step of one tick of
-length dt, with the distance's Jacobian (``CollisionScene``: n . (J_b(p_b) - J_a(p_a))):
-
-    rows @ dq >= -dt * gain * (d - d_s) / (d_i - d_s) + dt * approach
-
-where ``approach`` is how fast a moving obstacle closes the pair by itself. The rows are
-relaxable: when they cannot all hold (a start inside d_s, a row fighting a velocity limit)
-the solvers relax them in elastic mode and report it, rather than fail the tick.
+it (a pair already inside d_s must move out at the same rate).
 
 A row is the distance's linearisation at the closest features. Between convex hulls (and
 meshes) the distance is only piecewise smooth: when two hulls slide along each other the
 closest features change within a tick and the distance can fall a few millimetres below
-what the row predicts. So the rows aim ``ROW_MARGIN`` outside d_s, and after the solve the
-pairs near d_s, and any pair the step may carry below d_s from further away (a long step can
-cross the influence distance and d_s within one tick, with no row to stop it), are checked
-at the end of the step, which is shortened (``limit_step``) if one would end inside d_s.
+what the row predicts. So the rows aim ``ROW_MARGIN`` outside d_s: the damper above is
+applied with the aim in place of d_s. On the step of one tick of length dt, with the
+distance's Jacobian (``CollisionScene``: n . (J_b(p_b) - J_a(p_a))):
+
+    rows @ dq >= -dt * gain * (d - aim) / (d_i - aim) + dt * approach
+
+where ``approach`` is how fast a moving obstacle closes the pair by itself. A pair that the
+linearisation error has carried below the aim is pushed back out to it: were it only held
+where it is, a step that closes it to second order (sliding along a curved contact) would
+fail the check below at every fraction and hold the robot still. A pair nearer than the aim
+at the robot's default posture aims at that distance instead (``aims``). When the rows
+cannot all hold, the solvers first drop the push (``firm_lower``: a pair between d_s and
+the aim may then only not close); when even that fails (a start inside d_s, a row fighting
+a velocity limit) they relax the firm rows in elastic mode and report it, rather than fail
+the tick.
+
+After the solve the pairs near d_s, and any pair the step may carry below d_s from further
+away (a long step can cross the influence distance and d_s within one tick, with no row to
+stop it), are checked at the end of the step, which is shortened (``limit_step``) if one
+would end inside d_s.
 """
 
 from __future__ import annotations
@@ -41,14 +50,22 @@ STEP_TOLERANCE = 2e-4  # m a checked pair may end below d_s (solver and GJK tole
 SHORTER_STEPS = 6  # halvings of a shortened step that still fails before none is taken
 
 
-def damper_lower(d: np.ndarray, approach: np.ndarray, dt: float, gain: float, aim: float,
-                 hold: float, safety: float, influence: float) -> np.ndarray:
+def damper_lower(d: np.ndarray, approach: np.ndarray, dt: float, gain: float,
+                 aim: np.ndarray, influence: float) -> np.ndarray:
     """The rows' lower bounds (m, over one tick of dt s) for pairs at distances d (m) that
-    moving obstacles close at ``approach`` (m/s): closing is allowed down to the aim; between
-    the aim and ``hold`` (d_s less the step check's tolerance, which lets a pair end that far
-    inside d_s) a pair may not close; deeper inside it must open (a pair there at the start,
-    or after a relaxed tick)."""
-    gap = np.where(d >= aim, d - aim, np.where(d >= hold, 0.0, d - safety))
+    moving obstacles close at ``approach`` (m/s), each with its aim (m): the damper toward
+    the aim, so a pair above it may close, ever slower, and a pair below it (inside d_s at
+    the start, after a relaxed tick, or brought there by the rows' linearisation error) must
+    open."""
+    return dt * (approach - gain * (d - aim) / (influence - aim))
+
+
+def damper_firm(d: np.ndarray, approach: np.ndarray, dt: float, gain: float, aim: np.ndarray,
+                safety: float, influence: float) -> np.ndarray:
+    """The rows' firm lower bounds, held when the rows as stated cannot all hold (the push
+    back out to the aim dropped first): damper_lower's above the aim; between it and d_s a
+    pair may not close; inside d_s it must open (the damper toward d_s, at the same slope)."""
+    gap = np.where(d >= aim, d - aim, np.minimum(d - safety, 0.0))
     return dt * (approach - gain * gap / (influence - aim))
 
 
@@ -69,7 +86,9 @@ class CollisionAvoidance:
         self._pairs = np.zeros(0, dtype=int)  # the last tick's rows' pairs
         self._checked_dt = None
         self._rows = np.zeros((0, scene.model.nv))
-        self._lower = np.zeros(0)
+        self._lower = self._d = self._approach = np.zeros(0)
+        self._dt = 0.0
+        self._aims = self._aims_key = None
         self._trial = None  # a scratch Configuration for limit_step
         self._damper = kernel.compiled.damper_lower if scene.compiled else damper_lower
         self._compiled = self._compiled_key = None  # compiled_rows' CollisionDamper, its key
@@ -95,6 +114,19 @@ class CollisionAvoidance:
         ds, di = self.scene.safety_distance, self.scene.influence_distance
         return ds + min(ROW_MARGIN, 0.25 * (di - ds))
 
+    @property
+    def aims(self) -> np.ndarray:
+        """Each pair's aim (m, by index into ``scene.pairs``): the rows' aim, or the pair's
+        distance at the default posture if nearer (but not inside d_s): a pair that starts
+        that near (TALOS's thighs, 11.85 mm apart at half sitting) is held there rather than
+        pushed out to the aim at the expense of the tasks."""
+        scene = self.scene
+        key = (scene.safety_distance, self.aim)
+        if key != self._aims_key:
+            self._aims = np.clip(scene.default_distances, *key)
+            self._aims_key = key
+        return self._aims
+
     def check_dt(self, dt: float) -> None:
         """A clear error if gain * dt would let a pair close past the rows' span in a tick."""
         span = self.scene.influence_distance - self.aim
@@ -112,10 +144,10 @@ class CollisionAvoidance:
             self.check_dt(dt)
         scene = self.scene
         D = scene.distances(conf)
-        ds = scene.safety_distance
-        self._rows, self._pairs = D.rows, D.pair
-        self._lower = self._damper(D.d, D.approach, dt, self.gain, self.aim,
-                                   ds - STEP_TOLERANCE, ds, scene.influence_distance)
+        self._rows, self._pairs, self._d, self._approach, self._dt = (
+            D.rows, D.pair, D.d, D.approach, dt)
+        self._lower = self._damper(D.d, D.approach, dt, self.gain, self.aims[D.pair],
+                                   scene.influence_distance)
         self._stale = None
         if len(self._upper) < len(D):
             self._upper = np.full(2 * len(D), INF)
@@ -133,12 +165,13 @@ class CollisionAvoidance:
         fresh = scene.fresh(conf)
         if fresh is None:
             return None
+        self._dt = dt
         ds, di = scene.safety_distance, scene.influence_distance
         # (the damper holds them: made anew when one changes)
         key = (slot, self.gain, ds, di, self.defer_rows)
         if key != self._compiled_key:
             self._compiled = kernel.compiled.CollisionDamper(
-                scene._compiled, slot, self.gain, self.aim, ds - STEP_TOLERANCE, ds, di,
+                scene._compiled, slot, self.gain, self.aim, self.aims.tolist(), di,
                 ds + CHECK_BAND, ds - STEP_TOLERANCE)
             self._compiled.defer = bool(self.defer_rows)
             self._compiled_key = key
@@ -152,9 +185,18 @@ class CollisionAvoidance:
 
     def _settle(self) -> None:
         if self._stale is not None:  # (the kernel's tick: its rows, read once asked for)
-            self._pairs, *_, self._rows = self._stale.found()
+            self._pairs, self._d, *_, self._rows = self._stale.found()
+            self._approach = np.zeros(len(self._d))  # (the kernel's obstacles stand still)
             self._lower = self._stale.lower()
             self._stale = None
+
+    def firm_lower(self) -> np.ndarray:
+        """The last tick's rows' firm lower bounds (``damper_firm``)."""
+        self._settle()
+        scene = self.scene
+        return damper_firm(self._d, self._approach, self._dt, self.gain,
+                           self.aims[self._pairs], scene.safety_distance,
+                           scene.influence_distance)
 
     @property
     def row_ids(self) -> np.ndarray:

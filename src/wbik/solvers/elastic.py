@@ -1,7 +1,10 @@
 """Solving under the general constraint rows without ever failing for want of feasibility.
 
-First the QP as stated. Only when it fails (the rows cannot all hold: a start inside a
-collision's safety distance, a row fighting a velocity limit) is it solved in elastic mode,
+First the QP as stated; when it fails, the QP under the rows' firm bounds, if a source has
+any (``firm_lower``: collision rows without their push of a pair back out to the aim, which
+a row that barely moves with dq may not manage within the velocity limits). Only when that
+fails too (the rows cannot all hold: a start inside a collision's safety distance, a row
+fighting a velocity limit) is it solved in elastic mode, on the firm rows,
 lexicographically, in two QPs. The first finds the least violation: every relaxable row gets
 a slack, ``l <= C dq + |C_i| s <= u``, and ``||s||^2`` is minimised under the box (with a
 tiny ``||dq||^2`` that keeps the QP strictly convex), each row's slack measured along its own
@@ -18,6 +21,7 @@ diagonal, and daqp then failed on it.)
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -60,10 +64,33 @@ def solve_constrained(backend, H, g, lb, ub, rows: ConstraintRows | None = None,
         x = solved(backend.solve, H, g, lb, ub, C, l, u, E_all, f_all)
     if x is not None:
         return x, {}
+    firm = firm_rows(rows)
+    if firm is not None:  # (their push back out to the aim dropped: a no-closing row)
+        x = solved(backend.solve, H, g, lb, ub, *stacked_rows(firm, E, f))
+        if x is not None:
+            return x, {}
+        rows = firm
     soft_i, soft_e = np.flatnonzero(rows.relax_inequality), np.flatnonzero(rows.relax_equality)
     if not (len(soft_i) or len(soft_e)):
         return None, {}
     return _elastic(backend, H, g, lb, ub, rows, E, f, soft_i, soft_e)
+
+
+def firm_rows(rows: ConstraintRows) -> ConstraintRows | None:
+    """The rows with their sources' firm lower bounds (``firm_lower``: collision rows
+    without the push of a pair back out to the aim), or None when none is firmer."""
+    lower, start = None, 0
+    for c in rows.sources:
+        if c.kind != "inequality":
+            continue
+        n = len(c.labels)
+        if hasattr(c, "firm_lower"):
+            lower = rows.l.copy() if lower is None else lower
+            lower[start:start + n] = c.firm_lower()
+        start += n
+    if lower is None or start != len(rows.l) or np.array_equal(lower, rows.l):
+        return None
+    return replace(rows, l=lower, stacked=None, keys=None)
 
 
 def stacked_rows(rows: ConstraintRows, E, f):
