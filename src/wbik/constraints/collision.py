@@ -26,10 +26,10 @@ the aim may then only not close); when even that fails (a start inside d_s, a ro
 a velocity limit) they relax the firm rows in elastic mode and report it, rather than fail
 the tick.
 
-After the solve the pairs near d_s, and any pair the step may carry below d_s from further
-away (a long step can cross the influence distance and d_s within one tick, with no row to
-stop it), are checked at the end of the step, which is shortened (``limit_step``) if one
-would end inside d_s.
+After the solve the pairs inside d_s, and any pair the step may carry below d_s (by how far
+its geometries move, however far it starts: a long step can cross the influence distance
+and d_s within one tick, with no row to stop it), are checked at the end of the step, which
+is shortened (``limit_step``) if one would end inside d_s.
 """
 
 from __future__ import annotations
@@ -45,7 +45,6 @@ from ..qp import INF
 
 DEFAULT_GAIN = 1.0  # m/s: the closing speed allowed at the influence distance
 ROW_MARGIN = 0.002  # m: the rows aim this far outside d_s, room for their linearisation error
-CHECK_BAND = 0.005  # m: pairs within d_s + this are checked at the end of each step
 STEP_TOLERANCE = 2e-4  # m a checked pair may end below d_s (solver and GJK tolerances)
 SHORTER_STEPS = 6  # halvings of a shortened step that still fails before none is taken
 
@@ -172,7 +171,7 @@ class CollisionAvoidance:
         if key != self._compiled_key:
             self._compiled = kernel.compiled.CollisionDamper(
                 scene._compiled, slot, self.gain, self.aim, self.aims.tolist(), di,
-                ds + CHECK_BAND, ds - STEP_TOLERANCE)
+                ds, ds - STEP_TOLERANCE)
             self._compiled.defer = bool(self.defer_rows)
             self._compiled_key = key
         return self._compiled, fresh
@@ -230,16 +229,17 @@ class CollisionAvoidance:
         full step does (or no pair is checked); else the fraction at which the worst pair's
         distance, interpolated between the start and the full step, meets its floor, less a
         tenth, if that holds; else the first of its halves that does (up to SHORTER_STEPS of
-        them); else 0. Checked: the near pairs (within CHECK_BAND of d_s), and
-        any pair the step may carry below the floor, however far it starts (a long step can
-        cross the influence distance and d_s within one tick: the rows bound only the pairs
-        within range, and only to first order)."""
+        them); else 0. Checked: the pairs inside d_s, and any pair the step may carry below
+        the floor (``CollisionScene.at_risk``: its distance less how far its geometries'
+        points move), however far it starts (a long step can cross the influence distance
+        and d_s within one tick: the rows bound only the pairs within range, and only to
+        first order)."""
         D, ds = self.scene.distances(conf), self.scene.safety_distance
         hold = ds - STEP_TOLERANCE
-        fraction = self.scene.compiled_limit_step(conf, dq, D, ds + CHECK_BAND, hold)
+        fraction = self.scene.compiled_limit_step(conf, dq, D, ds, hold)
         if fraction is not None:  # (the same rule, in the kernel)
             return fraction
-        near = np.flatnonzero(D.d < ds + CHECK_BAND)
+        near = np.flatnonzero(D.d < ds)
         at_q = self.scene.placements(conf.data)
         pairs, start, end = self._at_end(conf, dq, 1.0, D, D.pair[near], D.d[near], at_q)
         floor = np.minimum(start, hold)
