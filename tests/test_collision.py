@@ -257,6 +257,38 @@ def test_a_start_inside_the_safety_distance_recovers_with_the_relaxation_reporte
     assert d[-1] >= setup.scene.safety_distance - TOLERANCE  # and out
 
 
+def test_a_pair_inside_its_margin_that_cannot_be_pushed_out_is_held_not_relaxed(
+        tmp_path, monkeypatch):
+    """The rows push a pair between d_s and the aim (d_s + 2 mm) back out to the aim. When
+    the velocity limits cannot do that, the solvers drop the push (the firm rows: that pair
+    may only not close) before elastic mode, which would put the push above every task; the
+    twin without firm rows relaxes at every tick."""
+    def ball_near_the_hand(cfg):
+        ball = cfg.collisions.obstacles[0]
+        ball.motion, ball.position = None, [0.31, 0.0, 0.4164]  # 11 mm below the hand
+        cfg.constraints.velocity_limits.scale = 0.002  # too slow to push it out at once
+        cfg.duration = 0.25
+
+    def run():
+        setup, record, t, qs = run_config("panda_moving_obstacle.yaml", tmp_path,
+                                          ball_near_the_hand)
+        d = distances_to(setup.robot, qs, coal.Sphere(0.05),
+                         [pin.SE3(np.eye(3), np.array([0.31, 0.0, 0.4164]))] * len(qs))
+        return setup, record.summary(), qs, d
+    setup, s, qs, d = run()
+    avoidance = next(c for c in setup.stack.constraints
+                     if isinstance(c, wbik.CollisionAvoidance))
+    assert setup.scene.safety_distance < d[0] < avoidance.aim  # (the premise)
+    assert s["solver_failures"] == 0 and s["ticks_relaxed"] == 0
+    assert np.all(np.diff(d) > -1e-7) and d[-1] - d[0] < 1e-3  # held there (or slowly out)
+    assert max(setup.robot.limit_violation(q) for q in qs) < 1e-8
+
+    import wbik.solvers.elastic as elastic
+    monkeypatch.setattr(elastic, "firm_rows", lambda rows: None)
+    _, twin, _, _ = run()
+    assert twin["solver_failures"] == 0 and twin["ticks_relaxed"] >= (len(d) - 1) // 2
+
+
 def legs_inside(cfg):
     """TALOS's thighs start 11.85 mm apart at half sitting: inside a 14 mm safety distance
     (the pair is watched although it starts there, since it is included by name)."""
