@@ -77,18 +77,22 @@ def solve_constrained(backend, H, g, lb, ub, rows: ConstraintRows | None = None,
 
 
 def firm_rows(rows: ConstraintRows) -> ConstraintRows | None:
-    """The rows with their sources' firm lower bounds (``firm_lower``: collision rows
-    without the push of a pair back out to the aim), or None when none is firmer."""
-    lower, start = None, 0
+    """The rows with their sources' firm lower bounds where those are lower (``firm_lower``:
+    collision rows without the push of a pair back out to the aim; never tighter than the
+    rows, which a hierarchy's lower level has widened), or None when none is lower."""
+    firm, start = [], 0
     for c in rows.sources:
-        if c.kind != "inequality":
-            continue
-        n = len(c.labels)
-        if hasattr(c, "firm_lower"):
-            lower = rows.l.copy() if lower is None else lower
-            lower[start:start + n] = c.firm_lower()
-        start += n
-    if lower is None or start != len(rows.l) or np.array_equal(lower, rows.l):
+        if c.kind == "inequality":
+            n = len(c.labels)
+            if hasattr(c, "firm_lower"):
+                firm.append((slice(start, start + n), c))
+            start += n
+    if not firm or start != len(rows.l):
+        return None
+    lower = rows.l.copy()
+    for at, c in firm:
+        np.minimum(lower[at], c.firm_lower(), out=lower[at])
+    if np.array_equal(lower, rows.l):
         return None
     return replace(rows, l=lower, stacked=None, keys=None)
 
