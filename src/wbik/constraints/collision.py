@@ -121,8 +121,9 @@ class CollisionAvoidance:
         pushed out to the aim at the expense of the tasks."""
         scene = self.scene
         key = (scene.safety_distance, self.aim)
-        if key != self._aims_key:
-            self._aims = np.clip(scene.default_distances, *key)
+        if key != self._aims_key:  # (a distance Coal could not give: the rows' aim)
+            at_default = np.nan_to_num(scene.default_distances, nan=np.inf)
+            self._aims = np.clip(at_default, *key)
             self._aims_key = key
         return self._aims
 
