@@ -289,6 +289,24 @@ def test_a_pair_inside_its_margin_that_cannot_be_pushed_out_is_held_not_relaxed(
     assert twin["solver_failures"] == 0 and twin["ticks_relaxed"] >= (len(d) - 1) // 2
 
 
+def test_each_pair_aims_at_the_rows_aim_or_nearer_where_it_starts(robots):
+    """A pair's aim: the rows' (d_s + 2 mm), its distance at the default posture if nearer,
+    d_s if it starts inside; the rows' aim where Coal gave no distance."""
+    scene = wbik.CollisionScene(robots("talos"), include=[["leg_left_3_link",
+                                                          "leg_right_3_link"]])
+    k = scene.pair_names.index("leg_left_3_link_0/leg_right_3_link_0")
+    ds = scene.safety_distance
+    avoidance = wbik.CollisionAvoidance(scene)
+    aims = avoidance.aims
+    assert np.isclose(aims[k], 0.01185, atol=1e-5)  # the thighs at half sitting
+    assert np.all((aims >= ds) & (aims <= avoidance.aim))
+    far = scene.default_distances >= avoidance.aim
+    assert np.any(far) and np.all(aims[far] == avoidance.aim)
+    scene.default_distances[k], scene.default_distances[k - 1] = np.nan, 0.004
+    assert wbik.CollisionAvoidance(scene).aims[k] == avoidance.aim
+    assert wbik.CollisionAvoidance(scene).aims[k - 1] == ds
+
+
 def legs_inside(cfg):
     """TALOS's thighs start 11.85 mm apart at half sitting: inside a 14 mm safety distance
     (the pair is watched although it starts there, since it is included by name)."""

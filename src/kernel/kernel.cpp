@@ -3106,7 +3106,8 @@ nb::object damper_lower(Values d, Values approach, double dt, double gain, Value
 // for a scene whose obstacles stand still: no approach): the pairs within the influence
 // distance from the scene's narrow phase, their distance rows, the damper's lower bounds,
 // no upper bound (NO_BOUND), each row keyed by its pair (slot 2^32 + pair, as
-// ConstraintRows.keys); then limit_step's rule on the step, with the near band and floor.
+// ConstraintRows.keys); then limit_step's rule on the step, with the near band (d_s: the
+// pairs inside it always checked) and the floor.
 class CollisionDamper {
  public:
   // aim: the rows' (the largest pair's aim); aims: each pair's (CollisionAvoidance.aims)

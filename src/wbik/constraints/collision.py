@@ -186,7 +186,7 @@ class CollisionAvoidance:
     def _settle(self) -> None:
         if self._stale is not None:  # (the kernel's tick: its rows, read once asked for)
             self._pairs, self._d, *_, self._rows = self._stale.found()
-            self._approach = np.zeros(len(self._d))  # (the kernel's obstacles stand still)
+            self._approach = 0.0  # (the kernel's obstacles stand still)
             self._lower = self._stale.lower()
             self._stale = None
 
